@@ -1,0 +1,54 @@
+"""Controllers evaluated for all robots at once from their stacked views."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from swarmshaper.engine.localview import ViewBatch
+
+__all__ = ["displacement_consensus", "sum_rows"]
+
+
+def sum_rows(observer: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """``(n, 2)`` per-robot sums of the ``(E, 2)`` row values."""
+    out = np.empty((n, 2))
+    out[:, 0] = np.bincount(observer, weights=values[:, 0], minlength=n)
+    out[:, 1] = np.bincount(observer, weights=values[:, 1], minlength=n)
+    return out
+
+
+def displacement_consensus(
+    batch: ViewBatch, D: np.ndarray, control_range: float | None
+) -> np.ndarray:
+    """(2.6) ``u_i = sum_{x' in G_i(R, r)} (x' - x_i) - (d' - d_i)``.
+
+    The control neighbourhood of robot i is its sensed neighbours whose
+    announced map point lies within ``control_range`` of its own
+    (``None``: every sensed neighbour with a known point).
+
+    Parameters
+    ----------
+    batch
+        Stacked local views.
+    D
+        ``(m, 2)`` objective map.
+    control_range
+        r (m) or ``None``.
+
+    Returns
+    -------
+    np.ndarray
+        ``(n, 2)`` commands.
+    """
+    n = batch.n
+    own = batch.own_points[batch.observer]
+    pts = batch.neighbour_points
+    ok = (pts >= 0) & (own >= 0)
+    rows = np.flatnonzero(ok)
+    dd = D[pts[rows]] - D[own[rows]]
+    if control_range is not None:
+        near = np.einsum("ij,ij->i", dd, dd) <= control_range**2
+        rows = rows[near]
+        dd = dd[near]
+    err = batch.displacements[rows] - dd
+    return sum_rows(batch.observer[rows], err, n)
