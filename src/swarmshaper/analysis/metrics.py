@@ -1,0 +1,88 @@
+"""Per-run metrics, computed by an omniscient observer after the run."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from swarmshaper.analysis.connectivity import link_connectivity, theorem_2_3_3
+from swarmshaper.analysis.reference import best_fit_assignment, centralised_reference
+from swarmshaper.engine.monitor import formation_error
+
+__all__ = ["run_metrics", "diagnose"]
+
+
+def diagnose(
+    positions: np.ndarray, points: np.ndarray, D: np.ndarray, R: float, r: float, tol: float
+) -> str:
+    """Classify a run's end state.
+
+    Returns one of ``"converged"``; ``"hidden-conflict"`` (two robots hold
+    one point and every such pair is out of sensing range of each other);
+    ``"conflict"`` (a shared point whose holders sense each other: not yet
+    resolved); ``"split-control-graph"`` (one-to-one, but the type-c graph is
+    disconnected so parts settle with an offset); ``"lost-connectivity"``
+    (the sensing graph is disconnected); ``"not-settled"``.
+    """
+    n = positions.shape[0]
+    links = link_connectivity(positions, points, D, R, r)
+    vals, counts = np.unique(points, return_counts=True)
+    dup = vals[counts > 1]
+    if dup.size == 0 and np.unique(points).size == n:
+        if formation_error(positions, points, D) <= tol:
+            return "converged"
+        if not links["a_sensing"]:
+            return "lost-connectivity"
+        if not links["c_both"]:
+            return "split-control-graph"
+        return "not-settled"
+    if not links["a_sensing"]:
+        return "lost-connectivity"
+    for p in dup:
+        idx = np.flatnonzero(points == p)
+        d = positions[idx][:, None, :] - positions[idx][None, :, :]
+        dist = np.sqrt((d**2).sum(-1))
+        if (dist[np.triu_indices(idx.size, 1)] <= R).any():
+            return "conflict"
+    return "hidden-conflict"
+
+
+def run_metrics(
+    *,
+    start: np.ndarray,
+    final_positions: np.ndarray,
+    final_points: np.ndarray,
+    D: np.ndarray,
+    path_lengths: np.ndarray,
+    R: float,
+    r: float,
+    tolerance: float,
+) -> dict[str, Any]:
+    """Metrics of one run that need the whole world.
+
+    Returns
+    -------
+    dict
+        ``one_to_one, formation_error, shape_error, total_path_length,
+        reference_path_length, path_ratio, final_connectivity, theorem_2_3_3,
+        outcome``.
+    """
+    n = start.shape[0]
+    one_to_one = bool(np.unique(final_points).size == n and (final_points >= 0).all())
+    ferr = formation_error(final_positions, final_points, D)
+    shape = best_fit_assignment(final_positions, D).rms
+    ref = centralised_reference(start, D)
+    total = float(path_lengths.sum())
+    ratio = total / ref.total_length if ref.total_length > 0 else None
+    return {
+        "one_to_one": one_to_one,
+        "formation_error": ferr,
+        "shape_error": float(shape),
+        "total_path_length": total,
+        "reference_path_length": float(ref.total_length),
+        "path_ratio": ratio,
+        "final_connectivity": link_connectivity(final_positions, final_points, D, R, r),
+        "theorem_2_3_3": theorem_2_3_3(start, D, R, r),
+        "outcome": diagnose(final_positions, final_points, D, R, r, tolerance),
+    }

@@ -1,0 +1,158 @@
+"""Command line: a thin shell over :mod:`swarmshaper.runner` and the experiments.
+
+Exit codes: 0 success, 2 bad input (one line naming file, field and
+problem, nothing written), 1 internal error.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from swarmshaper.errors import InputError
+
+__all__ = ["main"]
+
+
+def _fail_input(err: InputError) -> None:
+    click.echo(f"error: {err.line()}", err=True)
+    sys.exit(2)
+
+
+def _progress(total: float, enabled: bool):
+    """A tqdm bar over simulated time when on a terminal and enabled."""
+    if not enabled or not sys.stderr.isatty():
+        return None, None
+    from tqdm import tqdm
+
+    bar = tqdm(
+        total=total, unit="sim-s", leave=False, bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} s"
+    )
+
+    def update(t: float) -> None:
+        bar.n = min(t, total)
+        bar.refresh()
+
+    return bar, update
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="swarmshaper")
+def cli() -> None:
+    """Formation control of localised, decentralised robot swarms."""
+
+
+@cli.command()
+@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--seed", type=click.IntRange(min=0), default=None, help="Override the scenario's seed."
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Write summary.json, recording.npz and trajectories.png here.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print exactly one JSON object on stdout.")
+def simulate(scenario: Path, seed: int | None, out_dir: Path | None, as_json: bool) -> None:
+    """Run one SCENARIO (a TOML file)."""
+    from swarmshaper.runner import run
+    from swarmshaper.scenario import load_scenario
+
+    try:
+        sc = load_scenario(scenario)
+        if seed is not None:
+            sc = sc.with_seed(seed)
+    except InputError as e:
+        _fail_input(e)
+    bar, update = _progress(sc.stop.t_max, not as_json)
+    try:
+        result = run(sc, progress=update)
+    except InputError as e:
+        _fail_input(e.in_file(str(scenario)) if e.file is None else e)
+    finally:
+        if bar is not None:
+            bar.close()
+    if out_dir is not None:
+        result.save(out_dir)
+    m = result.metrics
+    if as_json:
+        click.echo(json.dumps(m))
+    else:
+        click.echo(
+            f"{m['scenario']} [{m['protocol']}, seed {m['seed']}]: "
+            f"{'converged' if m['converged'] else 'NOT converged'} ({m['outcome']}); "
+            f"t_m={m['t_m']} t_s={m['t_s']} sim_time={m['sim_time']} s; "
+            f"formation error {m['formation_error']:.3g} m, shape error {m['shape_error']:.3g} m; "
+            f"path ratio {m['path_ratio']:.3f}; remaps {m['remaps']}"
+        )
+        if out_dir is not None:
+            click.echo(f"wrote {out_dir}/summary.json, recording.npz, trajectories.png")
+
+
+@cli.group()
+def reproduce() -> None:
+    """Regenerate a thesis chapter's simulation study."""
+
+
+@reproduce.command("ch2")
+@click.option(
+    "--runs",
+    type=click.IntRange(min=1),
+    default=100,
+    show_default=True,
+    help="Random starts per protocol variant for the statistics.",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("out/ch2"),
+    show_default=True,
+)
+@click.option(
+    "--seed",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Root seed; runs get seeds from SeedSequence(seed).spawn.",
+)
+def reproduce_ch2(runs: int, out_dir: Path, seed: int) -> None:
+    """Section 2.4: Tables 2.1-2.2 beside the thesis's, Figures 2.2-2.4, statistics."""
+    from swarmshaper.experiments.ch2 import reproduce
+
+    try:
+        paths = reproduce(out_dir, runs=runs, root_seed=seed, progress=sys.stderr.isatty())
+    except InputError as e:
+        _fail_input(e)
+    for p in paths:
+        click.echo(f"wrote {p}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``swarmshaper`` console script."""
+    try:
+        cli.main(args=argv, prog_name="swarmshaper", standalone_mode=False)
+    except click.exceptions.UsageError as e:
+        click.echo(f"error: {e.format_message()}", err=True)
+        sys.exit(2)
+    except click.exceptions.Abort:
+        sys.exit(1)
+    except click.exceptions.Exit as e:
+        sys.exit(e.exit_code)
+    except InputError as e:
+        _fail_input(e)
+    except SystemExit:
+        raise
+    except Exception as e:  # noqa: BLE001
+        click.echo(f"internal error: {type(e).__name__}: {e}", err=True)
+        sys.exit(1)
+    sys.exit(0)
+
+
+if __name__ == "__main__":
+    main()
