@@ -46,7 +46,12 @@ everything would do.
       (the tests check this against brute force for ``n <= 5``).
 
     Every start is translation-equivariant, so shifting all starts shifts the
-    translation and leaves the lengths unchanged.
+    translation and leaves the lengths unchanged.  An assignment reached from
+    an earlier start is not followed again.
+
+    Cost: each round solves one ``n x m`` assignment problem (cubic time);
+    about ten rounds per start are typical.  For ``n = m = 9`` a call takes
+    milliseconds, for ``n = m = 1000`` some 15 s with the default 8 starts.
 
 :func:`best_fit_assignment` -- the "shape error" of a configuration
     Minimise ``sum_i |p_i - f_{a(i)} - c|^2`` over assignments and
@@ -157,6 +162,16 @@ def _check_pair(
     return s, f
 
 
+def _is_median_at(x: np.ndarray, y: np.ndarray, eps: float) -> bool:
+    """Whether the data point ``y`` is a geometric median of ``x`` (shape (n, 2))."""
+    diff = x - y
+    d = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+    far = d > eps
+    k = len(d) - int(far.sum())
+    pull = (diff[far] / d[far, None]).sum(axis=0)
+    return bool(np.hypot(*pull) <= k)
+
+
 def geometric_median(
     x: ArrayLike, init: ArrayLike | None = None, *, max_iter: int = 10_000, xtol: float = 1e-13
 ) -> np.ndarray:
@@ -166,7 +181,9 @@ def geometric_median(
     coincides with ``k`` of the points, the plain Weiszfeld step is damped by
     ``k / |R|`` (``R`` the sum of unit vectors to the other points), and the
     iteration stops there when ``|R| <= k``, the optimality condition at a
-    data point.
+    data point.  Since Weiszfeld approaches a median that is a data point only
+    slowly, the data point nearest the iterate is tested for that condition at
+    every step and returned at once when it holds.
 
     Parameters
     ----------
@@ -194,6 +211,10 @@ def geometric_median(
     for _ in range(max_iter):
         diff = x - y
         d = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        near = int(np.argmin(d))
+        if d[near] > eps and _is_median_at(x, x[near], eps):
+            # Weiszfeld creeps towards a median that is a data point; jump there.
+            return x[near].copy()
         far = d > eps
         k = len(d) - int(far.sum())
         if k == len(d):

@@ -79,9 +79,7 @@ def validate_formation(
                 f"duplicate points {i} and {j} at ({fmt(arr[i, 0])}, {fmt(arr[i, 1])})",
             )
     if n_robots is not None:
-        n_robots = check_count(n_robots, "robots.n", minimum=0)
+        n_robots = check_count(n_robots, "robots.count", minimum=0)
         if m < n_robots:
-            raise InputError(
-                field, f"formation has {m} points but the team has {n_robots} robots"
-            )
+            raise InputError(field, f"formation has {m} points but the team has {n_robots} robots")
     return arr

@@ -106,7 +106,7 @@ class ConflictProtocol(Ch2Protocol):
 
 @PROTOCOLS.register("ch2-conflict-plus")
 class ConflictPlusProtocol(ConflictProtocol):
-    """Protocol 2.3.1 with the controller over every sensed neighbour (improvement).
+    """Protocol 2.3.1 with the controller over every sensed neighbour and an anchor guard.
 
     The faithful controller ignores sensed neighbours whose map points are
     farther than r apart, so two parts of the team can each settle into a
@@ -114,12 +114,17 @@ class ConflictPlusProtocol(ConflictProtocol):
     point, never within range) or a rigid offset between them.  Using every
     sensed neighbour (link type a) makes the whole sensing graph one rigid
     constraint: duplicates are driven together until conflict checking
-    sees them.
+    sees them.  Links whose map distance exceeds R push robots apart, which
+    can strand a robot early on; the anchor guard
+    (:func:`~swarmshaper.protocols.controllers.anchor_guard`) keeps each robot
+    within range of its map-nearest neighbour.  Mapping decisions are
+    Protocol 2.3.1's, unchanged.
     """
 
     name = "ch2-conflict-plus"
 
     def control(self, batch):
-        from swarmshaper.protocols.controllers import displacement_consensus
+        from swarmshaper.protocols.controllers import anchor_guard, displacement_consensus
 
-        return displacement_consensus(batch, self.D, None)
+        u = displacement_consensus(batch, self.D, None)
+        return anchor_guard(batch, self.D, u, self.options.sensing_range)

@@ -97,11 +97,13 @@ class MostNeighbourProtocol(Ch2Protocol):
 
 @PROTOCOLS.register("ch2-most-neighbour-plus")
 class MostNeighbourPlusProtocol(MostNeighbourProtocol):
-    """Protocol 2.3.2 with the controller over every sensed neighbour (improvement)."""
+    """Protocol 2.3.2 with the controller of ``ch2-conflict-plus`` (every sensed
+    neighbour, anchor guard); mapping decisions are Protocol 2.3.2's, unchanged."""
 
     name = "ch2-most-neighbour-plus"
 
     def control(self, batch):
-        from swarmshaper.protocols.controllers import displacement_consensus
+        from swarmshaper.protocols.controllers import anchor_guard, displacement_consensus
 
-        return displacement_consensus(batch, self.D, None)
+        u = displacement_consensus(batch, self.D, None)
+        return anchor_guard(batch, self.D, u, self.options.sensing_range)

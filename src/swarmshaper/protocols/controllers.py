@@ -52,3 +52,48 @@ def displacement_consensus(
         dd = dd[near]
     err = batch.displacements[rows] - dd
     return sum_rows(batch.observer[rows], err, n)
+
+
+def anchor_guard(
+    batch: ViewBatch, D: np.ndarray, u: np.ndarray, sensing_range: float, rho: float = 0.9
+) -> np.ndarray:
+    """Keep every robot within range of its map-nearest sensed neighbour (improvement).
+
+    Each robot picks, among its sensed neighbours with a known point, the
+    one whose map point is nearest its own (its anchor).  Past ``rho * R``
+    a radial pull toward the anchor is added that grows to twice the
+    robot's consensus command plus 1 m/s at ``R``, so the robot's motion
+    points back toward the anchor before the link breaks.  In the
+    objective formation the anchor lies at the map-nearest distance (within
+    r of a connected map), so the guard is silent there.
+
+    Returns
+    -------
+    np.ndarray
+        ``(n, 2)`` the guarded commands.
+    """
+    n = batch.n
+    own = batch.own_points[batch.observer]
+    pts = batch.neighbour_points
+    rows = np.flatnonzero((pts >= 0) & (own >= 0))
+    if rows.size == 0:
+        return u
+    dd = D[pts[rows]] - D[own[rows]]
+    mapdist = np.einsum("ij,ij->i", dd, dd)
+    obs = batch.observer[rows]
+    order = np.lexsort((mapdist, obs))
+    first = order[np.r_[True, obs[order][1:] != obs[order][:-1]]]
+    a_rows = rows[first]
+    a_obs = obs[first]
+    disp = batch.displacements[a_rows]
+    dist = np.sqrt(np.einsum("ij,ij->i", disp, disp))
+    excess = (dist - rho * sensing_range) / ((1.0 - rho) * sensing_range)
+    act = excess > 0
+    if not act.any():
+        return u
+    out = u.copy()
+    i = a_obs[act]
+    speed = np.sqrt(np.einsum("ij,ij->i", u[i], u[i]))
+    gain = np.minimum(excess[act], 1.0) * 2.0 * (speed + 1.0)
+    out[i] += (gain / np.maximum(dist[act], 1e-12))[:, None] * disp[act]
+    return out
