@@ -69,13 +69,14 @@ def initial_mapping(
     for c in order:
         if lb[c] > best[0] + 1e-12:
             break
-        d_c, i_c = tree.query(D[c], k=m)
-        d_c = np.atleast_1d(d_c)
-        i_c = np.atleast_1d(i_c)
-        others = i_c != c
-        d_o, i_o = d_c[others], i_c[others]
-        radius = max(sensing_range, d_o[k - 1])
-        pts = i_o[d_o <= radius + 1e-12]
+        # D_{d'}: the points within max(R, distance to the k-th nearest other point)
+        near = np.asarray(tree.query_ball_point(D[c], sensing_range), dtype=np.intp)
+        pts = near[near != c]
+        if pts.size < k:
+            d_c, i_c = tree.query(D[c], k=k + 1)
+            radius = float(np.max(d_c))
+            near = np.asarray(tree.query_ball_point(D[c], radius + 1e-12), dtype=np.intp)
+            pts = near[near != c]
         diff = displacements[:, None, :] - (D[pts][None, :, :] - D[c])
         cost = np.einsum("ijk,ijk->ij", diff, diff)
         rows, cols = linear_sum_assignment(cost)
