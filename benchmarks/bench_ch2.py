@@ -97,21 +97,35 @@ def main() -> None:
     for quiet in (False, True):
         for p in PROTOCOLS if not quiet else PROTOCOLS[:1]:
             for n in a.sizes:
-                cmd = [sys.executable, __file__, "--one", p, str(n), "1" if quiet else "0",
-                       "--t-sim", str(a.t_sim)]
+                cmd = [
+                    sys.executable,
+                    __file__,
+                    "--one",
+                    p,
+                    str(n),
+                    "1" if quiet else "0",
+                    "--t-sim",
+                    str(a.t_sim),
+                ]
                 res = subprocess.run(cmd, capture_output=True, text=True, check=True)
                 rows.append(json.loads(res.stdout))
                 print(json.dumps(rows[-1]), file=sys.stderr)
-    print(f"Machine: {platform.processor() or platform.machine()}, {platform.python_version()}, "
-          f"numpy {np.__version__}; {a.t_sim} simulated s per case, dt = 0.01 s\n")
-    print("| protocol | n | start | init (s) | wall per sim-s (s) | steps/s | us per robot-step |"
-          " activations | remaps | peak RSS (MB) |")
+    print(
+        f"Machine: {platform.processor() or platform.machine()}, {platform.python_version()}, "
+        f"numpy {np.__version__}; {a.t_sim} simulated s per case, dt = 0.01 s\n"
+    )
+    print(
+        "| protocol | n | start | init (s) | wall per sim-s (s) | steps/s | us per robot-step |"
+        " activations | remaps | peak RSS (MB) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['protocol']} | {r['n']} | {'on formation (quiet)' if r['quiet'] else 'random'}"
-              f" | {r['init_s']:.2f} | {r['wall_per_sim_s']:.3f} | {r['steps_per_s']:.0f} | "
-              f"{r['us_per_robot_step']:.1f} | {r['activations']} | {r['remaps']} | "
-              f"{r['peak_rss_mb']:.0f} |")
+        print(
+            f"| {r['protocol']} | {r['n']} | {'on formation (quiet)' if r['quiet'] else 'random'}"
+            f" | {r['init_s']:.2f} | {r['wall_per_sim_s']:.3f} | {r['steps_per_s']:.0f} | "
+            f"{r['us_per_robot_step']:.1f} | {r['activations']} | {r['remaps']} | "
+            f"{r['peak_rss_mb']:.0f} |"
+        )
 
 
 if __name__ == "__main__":

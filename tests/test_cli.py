@@ -46,23 +46,33 @@ def _base() -> str:
 
 BAD = {
     "malformed": ("name = 'x\nprotocol = ", "(toml): malformed TOML"),
-    "unknown_key": (_base().replace("[sensing]", "[sensing]\nrnage = 3.0"), "sensing.rnage: unknown key"),
+    "unknown_key": (
+        _base().replace("[sensing]", "[sensing]\nrnage = 3.0"),
+        "sensing.rnage: unknown key",
+    ),
     "unknown_protocol": (
         _base().replace('"ch2-conflict"', '"ch2-conflikt"'),
         "protocol: unknown protocol 'ch2-conflikt' (did you mean 'ch2-conflict'?)",
     ),
-    "negative_range": (_base().replace("range = 20.0\nnoise", "range = -1.0\nnoise"), "sensing.range"),
+    "negative_range": (
+        _base().replace("range = 20.0\nnoise", "range = -1.0\nnoise"),
+        "sensing.range",
+    ),
     "nan_dt": (_base().replace("dt = 0.01", "dt = nan"), "control.dt"),
     "inf_range": (_base().replace("range = 18.0", "range = inf"), "control.range"),
     "negative_noise": (_base().replace("noise_std = 0.0", "noise_std = -0.5"), "sensing.noise_std"),
     "loss_one": (_base().replace("loss = 0.0", "loss = 1.0"), "comms.loss"),
     "team_too_large": (_base().replace("count = 9", "count = 12"), "formation.points"),
     "duplicate_points": (
-        _base().replace("[29.1, 2.2]]", "[29.1, 2.2], [0.0, 0.0]]").replace("count = 9", "count = 10"),
+        _base()
+        .replace("[29.1, 2.2]]", "[29.1, 2.2], [0.0, 0.0]]")
+        .replace("count = 9", "count = 10"),
         "duplicate",
     ),
     "positions_count": (
-        _base().replace('init = "random-connected"', 'init = "positions"\npositions = [[0, 0], [1, 1]]'),
+        _base().replace(
+            'init = "random-connected"', 'init = "positions"\npositions = [[0, 0], [1, 1]]'
+        ),
         "robots.positions: has 2 positions but the team has 9 robots",
     ),
     "unconnectable": (
@@ -91,9 +101,7 @@ def test_bad_input_exit_2_one_line_nothing_written(tmp_path, case):
 
 def test_unreadable_image_names_file(tmp_path):
     scen = tmp_path / "img.toml"
-    scen.write_text(
-        'protocol = "ch2-conflict"\n[formation]\nimage = "nope.png"\nn = 9\n'
-    )
+    scen.write_text('protocol = "ch2-conflict"\n[formation]\nimage = "nope.png"\nn = 9\n')
     p = cli("simulate", scen, "--json")
     assert p.returncode == 2
     assert "formation.image" in p.stderr and "nope.png" in p.stderr

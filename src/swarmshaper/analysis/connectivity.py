@@ -52,7 +52,9 @@ def mapping_energy(positions: np.ndarray, points: np.ndarray, D: np.ndarray, r: 
     return float(2.0 * np.einsum("ij,ij->", res, res))
 
 
-def theorem_2_3_3(positions: np.ndarray, D: np.ndarray, R: float, r: float) -> dict[str, float | bool]:
+def theorem_2_3_3(
+    positions: np.ndarray, D: np.ndarray, R: float, r: float
+) -> dict[str, float | bool]:
     """Evaluate the condition ``R >= sqrt(S/2) + r`` at a start configuration.
 
     S is evaluated at the best-fit assignment (Hungarian with the best

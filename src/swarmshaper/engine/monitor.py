@@ -120,6 +120,8 @@ class Monitor:
 
     @property
     def converged(self) -> bool:
-        return self.last is not None and self.last.one_to_one and (
-            self.last.formation_error <= self.tolerance
+        return (
+            self.last is not None
+            and self.last.one_to_one
+            and (self.last.formation_error <= self.tolerance)
         )

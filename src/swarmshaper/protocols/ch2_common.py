@@ -74,9 +74,7 @@ class Ch2Protocol(Protocol):
     def control(self, batch: ViewBatch) -> np.ndarray:
         return displacement_consensus(batch, self.D, self.options.control_range)
 
-    def _fallback(
-        self, memory: Ch2Memory, held_now: set[int], compute
-    ) -> tuple[list[int], bool]:
+    def _fallback(self, memory: Ch2Memory, held_now: set[int], compute) -> tuple[list[int], bool]:
         """Apply the memory-exhausted policy; ``compute()`` lists admissible points."""
         cand = compute()
         if cand:

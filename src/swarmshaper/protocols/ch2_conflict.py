@@ -87,9 +87,7 @@ class ConflictProtocol(Ch2Protocol):
         memory.points |= held_now
 
         def admissible() -> list[int]:
-            return resolve_conflict(
-                view, winner, self.D, memory.points, self.options.control_range
-            )
+            return resolve_conflict(view, winner, self.D, memory.points, self.options.control_range)
 
         cand, exhausted = self._fallback(memory, held_now, admissible)
         if not cand:

@@ -72,7 +72,6 @@ def anchor_guard(
     np.ndarray
         ``(n, 2)`` the guarded commands.
     """
-    n = batch.n
     own = batch.own_points[batch.observer]
     pts = batch.neighbour_points
     rows = np.flatnonzero((pts >= 0) & (own >= 0))
