@@ -1,0 +1,287 @@
+"""Path following with the wheel-speed law (6.2) (Section 6.5).
+
+Reading of (6.2).  With ``e(k)`` the unit vector from the robot to the current
+target ``Q_1(k)`` and ``e_r(k)`` the heading (rows, as in the thesis):
+
+* ``omega(k) = [e_r(k-1), 0] x [e_r(k), 0]``: the measured rotation during the
+  last period (its z component, ``sin`` of the turn, counter-clockwise positive);
+* ``omega_d(k) = omega_0 sign(e_r . e) [e_r, 0] x [e, 0]``: the desired rotation,
+  ``omega_0 sin`` of the heading error, flipped when the target is behind so that
+  the robot then turns its back towards the target and reverses;
+* ``phi(k) = [e, 0] x [e J, 0]`` with ``J = [[0, 1], [-1, 0]]`` is always the unit
+  z vector, so ``phi (omega_d - omega)'`` is the z component of ``omega_d - omega``;
+* ``epsilon(k) = 1`` while ``|v_l + v_r| < v_up``, else 0.
+
+The printed update is garbled (unbalanced parentheses, ``sigma_r^2`` printed for
+both terms of ``v_r``).  We read it as two separate bang-bang terms added to the
+wheel speeds, a rotation term that moves the wheels apart and a speed term that
+moves them together:
+
+``v_l(k+1) = v_l(k) - s_rot sign(omega_d - omega) + s_speed epsilon sign(e_r . e)``
+
+``v_r(k+1) = v_r(k) + s_rot sign(omega_d - omega) + s_speed epsilon sign(e_r . e)``
+
+Which sigma is which?  The prose calls ``sigma^1`` the "minimal shift change"
+and ``sigma^2`` the "minimal rotation change", while the garbled formula prints
+``sigma^1`` in front of the rotation term.  The default
+``sigma_reading="prose"`` follows the prose (``s_speed = sigma^1 = 0.5``,
+``s_rot = sigma^2 = 1``); ``"printed"`` follows the symbol positions
+(``s_rot = sigma^1``, ``s_speed = sigma^2``).  With the prose reading the robot
+reached the goal on every random test path we tried and stayed within a few
+centimetres of the path; with the printed reading (coarser speed steps, slower
+turning) it sometimes circles a goal it approaches too fast.  Hence the default.
+
+Speed gate.  Read literally, ``epsilon = 0`` at ``|v_l + v_r| >= v_up`` also
+blocks *braking*: a robot that passes its target at full speed keeps going and
+turns its back to the target, driving away for ever.  With ``brake=True`` (the
+default) the speed term is gated only when it would raise ``|v_l + v_r|``
+further; ``brake=False`` is the literal reading.
+A sign of zero is zero, so the speed holds when the target is exactly abeam.
+
+Choice of ``Q_1(k)``.  The thesis follows the polyline ``x(k) Q_1(k) Q_2(k) ... Q``
+without saying when ``Q_1`` advances.  We keep the arc-length position ``s(k)``
+of the point of the sampled path nearest to the robot (searched forward from the
+previous one) and take ``Q_1(k)`` at arc length ``s(k) + lookahead`` (the goal
+when that is past the end).  The run stops when the robot is within
+``goal_tolerance`` of the goal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarmshaper.engine.two_wheeled import step
+from swarmshaper.errors import InputError
+from swarmshaper.planning.path import Path
+
+__all__ = ["FollowParams", "FollowResult", "follow_path", "polyline_distance", "wheel_law"]
+
+
+@dataclass(frozen=True)
+class FollowParams:
+    """Parameters of (6.1)-(6.2); defaults are the thesis's values (Section 6.5).
+
+    Attributes
+    ----------
+    radius
+        Robot radius ``R`` (m), half the wheel base.
+    tau
+        Sampling period (s).
+    omega_0
+        Desired rotation gain ``omega_0`` (per period).
+    v_up
+        Bound on ``|v_l + v_r|`` (m/s) above which the speed is not increased.
+    sigma_l_1, sigma_r_1
+        Wheel-speed steps of the rotation term (m/s per period).
+    sigma_l_2, sigma_r_2
+        Wheel-speed steps of the speed term (m/s per period).
+    sigma_reading
+        ``"prose"`` (default) or ``"printed"``: which sigma multiplies which term
+        (see the module docstring).
+    brake
+        Let the speed term brake above ``v_up`` (see the module docstring).
+    lookahead
+        Arc-length distance (m) from the robot's projection on the path to the
+        target point ``Q_1``.
+    goal_tolerance
+        Distance (m) to the goal counted as reached.
+    max_time
+        Time limit (s); ``None`` gives ``20 + 5 L / (v_up / 2)`` for path length ``L``.
+    """
+
+    radius: float = 3.0
+    tau: float = 0.01
+    omega_0: float = 0.1
+    v_up: float = 20.0
+    sigma_l_1: float = 0.5
+    sigma_r_1: float = 0.5
+    sigma_l_2: float = 1.0
+    sigma_r_2: float = 1.0
+    sigma_reading: str = "prose"
+    brake: bool = True
+    lookahead: float = 1.0
+    goal_tolerance: float = 0.5
+    max_time: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("radius", "tau", "v_up", "lookahead", "goal_tolerance"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise InputError(f"follow.{name}", "must be positive")
+        if self.sigma_reading not in ("prose", "printed"):
+            raise InputError("follow.sigma_reading", "must be 'prose' or 'printed'")
+
+    def gains(self) -> tuple[float, float, float, float]:
+        """``(rot_l, rot_r, speed_l, speed_r)`` steps under :attr:`sigma_reading`."""
+        if self.sigma_reading == "printed":
+            return self.sigma_l_1, self.sigma_r_1, self.sigma_l_2, self.sigma_r_2
+        return self.sigma_l_2, self.sigma_r_2, self.sigma_l_1, self.sigma_r_1
+
+
+@dataclass(frozen=True, eq=False)
+class FollowResult:
+    """A path-following run.
+
+    Attributes
+    ----------
+    t
+        ``(k,)`` times (s).
+    poses
+        ``(k, 3)`` poses ``[x, y, psi]``.
+    wheel_speeds
+        ``(k, 2)`` wheel speeds ``[v_l, v_r]`` applied from each time on.
+    targets
+        ``(k, 2)`` the target points ``Q_1(k)``.
+    tracking_error
+        ``(k,)`` distance from the robot to the planned path (m).
+    reached
+        Whether the goal was reached within the time limit.
+    time_to_goal
+        First time within ``goal_tolerance`` of the goal (s), NaN if never.
+    """
+
+    t: np.ndarray
+    poses: np.ndarray
+    wheel_speeds: np.ndarray
+    targets: np.ndarray
+    tracking_error: np.ndarray
+    reached: bool
+    time_to_goal: float
+
+
+def wheel_law(
+    wheels: np.ndarray,
+    e_r_prev: np.ndarray,
+    e_r: np.ndarray,
+    e: np.ndarray,
+    params: FollowParams,
+) -> np.ndarray:
+    """(6.2) next wheel speeds ``[v_l, v_r]`` from the current ones.
+
+    Parameters
+    ----------
+    wheels
+        ``(2,)`` current ``[v_l, v_r]``.
+    e_r_prev, e_r
+        ``(2,)`` headings at ``k - 1`` and ``k``.
+    e
+        ``(2,)`` unit vector towards ``Q_1(k)``.
+    params
+        Gains.
+    """
+    omega = e_r_prev[0] * e_r[1] - e_r_prev[1] * e_r[0]  # (6.2) z of e_r(k-1) x e_r(k)
+    ahead = np.sign(e_r @ e)  # sign(e_r(k) e(k)')
+    omega_d = params.omega_0 * ahead * (e_r[0] * e[1] - e_r[1] * e[0])  # (6.2) desired
+    rot = np.sign(omega_d - omega)  # phi (omega_d - omega)' with phi = z
+    total = wheels[0] + wheels[1]
+    eps = 1.0 if abs(total) < params.v_up else 0.0  # (6.2) epsilon(k)
+    if params.brake and ahead * total < 0:
+        eps = 1.0  # braking is always allowed
+    rot_l, rot_r, sp_l, sp_r = params.gains()
+    vl = wheels[0] - rot_l * rot + sp_l * eps * ahead  # (6.2) left wheel
+    vr = wheels[1] + rot_r * rot + sp_r * eps * ahead  # (6.2) right wheel
+    return np.array([vl, vr])
+
+
+def polyline_distance(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Distance from each point ``(k, 2)`` to the polyline ``(m, 2)`` (``(k,)``)."""
+    from scipy.spatial import cKDTree
+
+    points = np.atleast_2d(points)
+    if len(poly) == 1:
+        return np.hypot(*(points - poly[0]).T)
+    _, idx = cKDTree(poly).query(points)
+    best = np.full(len(points), np.inf)
+    for off in (-1, 0):
+        j = np.clip(idx + off, 0, len(poly) - 2)
+        a, b = poly[j], poly[j + 1]
+        ab = b - a
+        den = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+        t = np.clip(np.einsum("ij,ij->i", points - a, ab) / den, 0.0, 1.0)
+        best = np.minimum(best, np.hypot(*(points - a - t[:, None] * ab).T))
+    return best
+
+
+def follow_path(
+    path: Path,
+    params: FollowParams | None = None,
+    *,
+    initial_heading: float | None = None,
+) -> FollowResult:
+    """Run the robot (6.1) under the law (6.2) from the path's start to its goal.
+
+    Parameters
+    ----------
+    path
+        A planned :class:`~swarmshaper.planning.path.Path`.
+    params
+        :class:`FollowParams` (thesis defaults if None).
+    initial_heading
+        Initial heading angle (rad); by default the direction the path leaves
+        the start.  The wheels start at rest.
+    """
+    params = params or FollowParams()
+    poly = path.polyline
+    if len(poly) < 2:
+        poly = np.array([path.start, path.goal], dtype=float)
+    seg = np.hypot(*np.diff(poly, axis=0).T)
+    s_cum = np.concatenate([[0.0], np.cumsum(seg)])
+    total = float(s_cum[-1])
+    goal = np.asarray(path.goal, dtype=float)
+    if initial_heading is None:
+        far = np.searchsorted(s_cum, min(params.lookahead, total))
+        d0 = poly[min(max(far, 1), len(poly) - 1)] - poly[0]
+        initial_heading = float(np.arctan2(d0[1], d0[0])) if np.any(d0) else 0.0
+    max_time = params.max_time
+    if max_time is None:
+        max_time = 20.0 + 5.0 * total / (0.5 * params.v_up)
+    n_steps = int(np.ceil(max_time / params.tau))
+
+    pose = np.array([poly[0, 0], poly[0, 1], initial_heading])
+    wheels = np.zeros(2)
+    e_prev = np.array([np.cos(pose[2]), np.sin(pose[2])])
+    idx = 0
+    reach = 2.0 * params.lookahead + params.v_up * params.tau + 1.0  # forward search span
+    poses, speeds, targets = [pose.copy()], [], []
+    reached = bool(np.hypot(*(pose[:2] - goal)) <= params.goal_tolerance)
+    k = 0
+    while not reached and k < n_steps:
+        # progress along the path: nearest vertex ahead of the previous projection
+        hi = max(int(np.searchsorted(s_cum, s_cum[idx] + reach)) + 1, idx + 2)
+        hi = min(hi, len(poly))
+        d = np.hypot(*(poly[idx:hi] - pose[:2]).T)
+        idx += int(np.argmin(d))
+        s_t = s_cum[idx] + params.lookahead
+        if s_t >= total:
+            q1 = goal
+        else:
+            j = int(np.searchsorted(s_cum, s_t)) - 1
+            f = (s_t - s_cum[j]) / max(seg[j], 1e-300)
+            q1 = poly[j] + f * (poly[j + 1] - poly[j])
+        v = q1 - pose[:2]
+        nv = float(np.hypot(*v))
+        e = v / nv if nv > 0 else np.zeros(2)  # (6.2) e(k)
+        e_r = np.array([np.cos(pose[2]), np.sin(pose[2])])
+        wheels = wheel_law(wheels, e_prev, e_r, e, params)
+        speeds.append(wheels.copy())
+        targets.append(q1.copy())
+        e_prev = e_r
+        pose = step(pose, wheels, params.radius, params.tau)  # (6.1)
+        poses.append(pose.copy())
+        k += 1
+        reached = bool(np.hypot(*(pose[:2] - goal)) <= params.goal_tolerance)
+    poses_a = np.array(poses)
+    speeds.append(wheels.copy())
+    targets.append(goal.copy())
+    t = params.tau * np.arange(len(poses_a))
+    return FollowResult(
+        t=t,
+        poses=poses_a,
+        wheel_speeds=np.array(speeds),
+        targets=np.array(targets),
+        tracking_error=polyline_distance(poses_a[:, :2], poly),
+        reached=reached,
+        time_to_goal=float(t[-1]) if reached else float("nan"),
+    )

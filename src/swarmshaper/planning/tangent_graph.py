@@ -1,0 +1,529 @@
+"""Shortest paths among disc obstacles on the tangent (visibility) graph (Section 6.4).
+
+The shortest path from a start to a goal that avoids the interior of a union of
+discs consists of straight segments tangent to the circles (or ending at start or
+goal) and arcs along the exposed part of the circles.  The graph searched here
+has one node per end point of a free tangent segment:
+
+* segments: the outer and inner common tangents of every pair of discs, and the
+  tangents from start and goal to every disc, kept when both tangent points lie
+  on usable arcs and no disc interior is crossed;
+* arcs: between consecutive nodes of one circle when both lie on the same usable
+  arc (an arc of the circle that no other disc covers).
+
+The graph is never built in full.  A* (Euclidean heuristic, which is consistent)
+creates a circle's segments only when the first node on that circle is taken
+from the queue; at that moment all segments touching the circle exist, so its
+arc edges are complete.  The search is exact: it returns the same path as a
+search of the full graph.
+
+Segment-versus-disc tests use a uniform grid: every disc is registered in the
+grid cells its (slightly enlarged) bounding box meets, and a segment is tested
+exactly against the discs registered in the cells of its sample points.  Sample
+points are taken in growing batches from the segment's start, so segments that
+are blocked near their start (the usual case in clutter) are dropped early.
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarmshaper.planning.discs import TWO_PI
+from swarmshaper.planning.path import Arc, Path, Segment
+
+__all__ = [
+    "SearchStats",
+    "SegmentChecker",
+    "bitangents",
+    "point_tangents",
+    "shortest_path",
+]
+
+
+def bitangents(d1: np.ndarray, d2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Common tangents between one disc and many discs.
+
+    Parameters
+    ----------
+    d1
+        ``[x, y, r]``.
+    d2
+        ``(m, 3)`` discs.
+
+    Returns
+    -------
+    theta1, theta2
+        ``(m, 4)`` polar angles of the tangent points on circle 1 and on each
+        circle 2 (columns: outer left, outer right, inner left, inner right); NaN
+        where a tangent does not exist (outer: nested discs; inner: overlapping
+        discs).
+    kind
+        ``(4,)`` +1 for outer, -1 for inner columns.
+    """
+    d2 = np.atleast_2d(d2)
+    v = d2[:, :2] - d1[:2]
+    d = np.hypot(v[:, 0], v[:, 1])
+    beta = np.arctan2(v[:, 1], v[:, 0])
+    th1 = np.full((len(d2), 4), np.nan)
+    th2 = np.full((len(d2), 4), np.nan)
+    kind = np.array([1, 1, -1, -1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for s, cols in ((1.0, (0, 1)), (-1.0, (2, 3))):
+            # unit normal n with n . (c2 - c1) = r1 - s r2; tangent points c1 + r1 n
+            # and c2 + s r2 n
+            cosg = (d1[2] - s * d2[:, 2]) / d
+            ok = (d > 0) & (np.abs(cosg) <= 1.0)
+            g = np.arccos(np.clip(cosg, -1.0, 1.0))
+            for sign, col in zip((1.0, -1.0), cols, strict=True):
+                a = beta + sign * g
+                th1[:, col] = np.where(ok, np.mod(a, TWO_PI), np.nan)
+                shift = 0.0 if s > 0 else np.pi
+                th2[:, col] = np.where(ok, np.mod(a + shift, TWO_PI), np.nan)
+    return th1, th2, kind
+
+
+def point_tangents(p: np.ndarray, discs: np.ndarray) -> np.ndarray:
+    """Polar angles ``(m, 2)`` of the tangent points from point ``p`` to each disc.
+
+    NaN where ``p`` is inside or on the disc.
+    """
+    v = p - discs[:, :2]
+    d = np.hypot(v[:, 0], v[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = np.arccos(discs[:, 2] / d)  # (p - c) . n = r
+    ok = d > discs[:, 2]
+    base = np.arctan2(v[:, 1], v[:, 0])
+    out = np.column_stack([base + g, base - g])
+    return np.where(ok[:, None], np.mod(out, TWO_PI), np.nan)
+
+
+class SegmentChecker:
+    """Exact test of many segments against the interiors of many discs.
+
+    Parameters
+    ----------
+    discs
+        ``(n, 3)`` obstacle discs.
+    eps
+        A segment is blocked by disc ``k`` when its distance to the centre is
+        below ``r_k - eps``.
+    """
+
+    def __init__(self, discs: np.ndarray, eps: float) -> None:
+        self.discs = discs
+        self.eps = eps
+        n = len(discs)
+        self.n_tests = 0
+        if n == 0:
+            self.h = 1.0
+            return
+        r = discs[:, 2]
+        lo = discs[:, :2] - r[:, None]
+        hi = discs[:, :2] + r[:, None]
+        extent = float(np.max(hi.max(0) - lo.min(0)))
+        # cell of about two typical radii, but no more than ~4n cells
+        big = r[r > 1e-6 * extent]  # ignore point-like blockers (touch points)
+        typical = float(np.median(big)) if len(big) else 0.0
+        h = max(2.0 * typical, extent / (2.0 * np.sqrt(n)), 1e-12)
+        self.h = h
+        self.s = 0.5 * h  # sample spacing along a segment
+        m = 0.5 * self.s * (1.0 + 1e-9) + eps
+        lo -= m
+        hi += m
+        self.origin = lo.min(0)
+        self.shape = (np.floor((hi.max(0) - self.origin) / h).astype(int) + 1).clip(1)
+        i0 = np.floor((lo - self.origin) / h).astype(int)
+        i1 = np.floor((hi - self.origin) / h).astype(int)
+        nx = i1[:, 0] - i0[:, 0] + 1
+        ny = i1[:, 1] - i0[:, 1] + 1
+        cnt = nx * ny
+        disc_id = np.repeat(np.arange(n), cnt)
+        off = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        cx = i0[disc_id, 0] + off % nx[disc_id]
+        cy = i0[disc_id, 1] + off // nx[disc_id]
+        cell = cx * self.shape[1] + cy
+        order = np.argsort(cell, kind="stable")
+        self.cell_discs = disc_id[order]
+        ncell = int(self.shape[0] * self.shape[1])
+        self.cell_start = np.searchsorted(cell[order], np.arange(ncell + 1))
+
+    def free(self, p: np.ndarray, q: np.ndarray, ex1: np.ndarray, ex2: np.ndarray) -> np.ndarray:
+        """Which segments ``p -> q`` avoid every disc interior.
+
+        Parameters
+        ----------
+        p, q
+            ``(m, 2)`` end points.
+        ex1, ex2
+            ``(m,)`` disc indices exempt from the test for each segment (the
+            discs the segment is tangent to), ``-1`` for none.
+
+        Returns
+        -------
+        np.ndarray
+            ``(m,)`` bool, True where the segment is free.
+        """
+        m = len(p)
+        blocked = np.zeros(m, dtype=bool)
+        if m == 0 or len(self.discs) == 0:
+            return ~blocked
+        self.n_tests += m
+        dv = q - p
+        ln = np.hypot(dv[:, 0], dv[:, 1])
+        ns = np.ceil(ln / self.s).astype(int) + 1  # samples including both ends
+        active = np.arange(m)
+        k0, batch = 0, 2
+        ny = int(self.shape[1])
+        disc_c = self.discs[:, :2]
+        disc_r = self.discs[:, 2]
+        while len(active):
+            act = active
+            kk = np.arange(k0, k0 + batch)
+            den = np.maximum(ns[act] - 1, 1)[:, None]
+            t = np.minimum(kk[None, :] / den, 1.0)
+            pts = p[act, None, :] + t[..., None] * dv[act, None, :]
+            ij = np.floor((pts - self.origin) / self.h).astype(int)
+            ok = (ij[..., 0] >= 0) & (ij[..., 1] >= 0)
+            ok &= (ij[..., 0] < self.shape[0]) & (ij[..., 1] < ny)
+            seg = np.broadcast_to(np.arange(len(act))[:, None], ok.shape)[ok]
+            cell = ij[..., 0][ok] * ny + ij[..., 1][ok]
+            key = np.unique(seg.astype(np.int64) * (len(self.cell_start)) + cell)
+            seg = key // len(self.cell_start)
+            cell = key % len(self.cell_start)
+            a, b = self.cell_start[cell], self.cell_start[cell + 1]
+            cnt = b - a
+            if cnt.sum():
+                pseg = np.repeat(seg, cnt)
+                pdisc = self.cell_discs[
+                    np.repeat(a, cnt)
+                    + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt))
+                ]
+                g = act[pseg]
+                keep = (pdisc != ex1[g]) & (pdisc != ex2[g])
+                g, pdisc, pseg = g[keep], pdisc[keep], pseg[keep]
+                w = disc_c[pdisc] - p[g]
+                den2 = np.maximum(ln[g] ** 2, 1e-300)
+                tt = np.clip(np.einsum("ij,ij->i", w, dv[g]) / den2, 0.0, 1.0)
+                close = w - tt[:, None] * dv[g]
+                dist = np.hypot(close[:, 0], close[:, 1])
+                hit = dist < disc_r[pdisc] - self.eps
+                blocked[g[hit]] = True
+            k0 += batch
+            batch *= 2
+            active = act[(~blocked[act]) & (ns[act] > k0)]
+        return ~blocked
+
+
+@dataclass(frozen=True)
+class SearchStats:
+    """Bookkeeping of one search.
+
+    Attributes
+    ----------
+    n_nodes
+        Graph nodes created (tangent points, plus start and goal).
+    n_expanded
+        Nodes taken from the A* queue.
+    n_circles
+        Circles whose tangent segments were generated.
+    n_segment_tests
+        Candidate segments tested against the discs.
+    """
+
+    n_nodes: int
+    n_expanded: int
+    n_circles: int
+    n_segment_tests: int
+
+
+class _Usable:
+    """Lookup of usable arcs: which arc (if any) of circle ``k`` contains angle ``t``."""
+
+    def __init__(self, usable: list[np.ndarray], tol: float) -> None:
+        lo, hi, disc, ivid = [], [], [], []
+        self.arcs: list[list[tuple[float, float, bool]]] = []
+        for k, iv in enumerate(usable):
+            arcs = _unwrap(iv)
+            self.arcs.append(arcs)
+            for a_id, (a, b, _) in enumerate(arcs):
+                for pa, pb in ((a, min(b, TWO_PI)), (0.0, b - TWO_PI)):
+                    if pb > pa or (pb == pa and b - a == 0):
+                        lo.append(pa)
+                        hi.append(pb)
+                        disc.append(k)
+                        ivid.append(a_id)
+        self.key_lo = np.asarray(disc, dtype=float) * 8.0 + np.asarray(lo, dtype=float)
+        self.key_hi = np.asarray(disc, dtype=float) * 8.0 + np.asarray(hi, dtype=float)
+        order = np.argsort(self.key_lo, kind="stable")
+        self.key_lo, self.key_hi = self.key_lo[order], self.key_hi[order]
+        self.ivid = np.asarray(ivid, dtype=int)[order]
+        self.tol = tol
+
+    def lookup(self, k: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Arc id of each angle ``t`` (``[0, 2 pi)``) on circle ``k``, or -1."""
+        out = np.full(len(t), -1)
+        if len(self.key_lo) == 0 or len(t) == 0:
+            return out
+        good = np.isfinite(t)
+        key = k.astype(float) * 8.0 + np.where(good, t, 0.0)
+        pos = np.searchsorted(self.key_lo, key + self.tol, side="right") - 1
+        posc = np.clip(pos, 0, None)
+        hit = good & (pos >= 0) & (key <= self.key_hi[posc] + self.tol)
+        # the interval must belong to circle k (keys of circle k lie in [8k, 8k + 2 pi])
+        hit &= np.floor(self.key_lo[posc] / 8.0 + 1e-9) == k
+        out[hit] = self.ivid[posc[hit]]
+        return out
+
+
+def _unwrap(iv: np.ndarray) -> list[tuple[float, float, bool]]:
+    """Interval set in ``[0, 2 pi]`` -> arcs ``(a, b, full)`` with wrap-around joined."""
+    iv = np.asarray(iv, dtype=float).reshape(-1, 2)
+    if len(iv) == 0:
+        return []
+    if len(iv) == 1 and iv[0, 0] <= 0.0 and iv[0, 1] >= TWO_PI:
+        return [(0.0, TWO_PI, True)]
+    arcs = [(float(a), float(b), False) for a, b in iv]
+    if len(arcs) > 1 and arcs[0][0] <= 0.0 and arcs[-1][1] >= TWO_PI:
+        first = arcs.pop(0)
+        last = arcs.pop()
+        arcs.append((last[0], first[1] + TWO_PI, False))
+    return arcs
+
+
+def shortest_path(
+    start: np.ndarray,
+    goal: np.ndarray,
+    discs: np.ndarray,
+    node_discs: np.ndarray,
+    usable: list[np.ndarray],
+    *,
+    spacing: float = 0.05,
+) -> tuple[Path | None, SearchStats]:
+    """A* on the lazily generated tangent graph.
+
+    Parameters
+    ----------
+    start, goal
+        ``(2,)`` points outside every disc.
+    discs
+        ``(n, 3)`` all obstacle discs (used to test segments).
+    node_discs
+        ``(m,)`` indices of the discs whose circles may carry the path.
+    usable
+        ``m`` interval sets (``(p, 2)`` in ``[0, 2 pi]``): the arcs of each circle of
+        ``node_discs`` the path may use; they must not be inside any disc.
+    spacing
+        Sample spacing of the returned path's polyline.
+
+    Returns
+    -------
+    path
+        The shortest path, or None when the goal cannot be reached.
+    stats
+        :class:`SearchStats`.
+    """
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    node_discs = np.asarray(node_discs, dtype=int)
+    scale = float(np.max(np.abs(np.concatenate([discs.ravel(), start, goal])))) + 1.0
+    checker = SegmentChecker(discs, eps=1e-10 * scale)
+    nd = discs[node_discs]
+    look = _Usable(usable, tol=1e-12)
+
+    # node storage (0 = start, 1 = goal)
+    xs: list[float] = [start[0], goal[0]]
+    ys: list[float] = [start[1], goal[1]]
+    circ: list[int] = [-1, -1]  # position in node_discs
+    theta: list[float] = [0.0, 0.0]
+    arcid: list[int] = [-1, -1]
+    partner: list[int] = [-1, -1]
+    seglen: list[float] = [0.0, 0.0]
+    on_circle: list[list[int]] = [[] for _ in range(len(nd))]
+    arc_next: dict[int, tuple[int, float]] = {}
+    arc_prev: dict[int, tuple[int, float]] = {}
+    start_edges: list[int] = []
+    done = np.zeros(len(nd), dtype=bool)
+
+    def add_pairs(k1, t1, a1, k2, t2, a2, p, q) -> None:
+        """Add segment node pairs; k2 == -2 means the second end is the goal."""
+        base = len(xs)
+        m = len(t1)
+        ln = np.hypot(*(q - p).T).tolist()
+        for e in range(m):
+            u, w = base + 2 * e, base + 2 * e + 1
+            xs.extend((p[e, 0], q[e, 0]))
+            ys.extend((p[e, 1], q[e, 1]))
+            circ.extend((int(k1[e]), int(k2[e])))
+            theta.extend((float(t1[e]), float(t2[e])))
+            arcid.extend((int(a1[e]), int(a2[e])))
+            partner.extend((w, u))
+            seglen.extend((ln[e], ln[e]))
+            on_circle[int(k1[e])].append(u)
+            on_circle[int(k2[e])].append(w)
+
+    def add_goal_edges(k: int) -> None:
+        t = point_tangents(goal, nd[k : k + 1])[0]
+        a = look.lookup(np.array([k, k]), t)
+        ok = a >= 0
+        if not np.any(ok):
+            return
+        t, a = t[ok], a[ok]
+        p = nd[k, :2] + nd[k, 2] * np.column_stack([np.cos(t), np.sin(t)])
+        kk = np.full(len(t), node_discs[k])
+        free = checker.free(p, np.tile(goal, (len(t), 1)), kk, np.full(len(t), -1))
+        for e in np.flatnonzero(free):
+            u = len(xs)
+            xs.append(p[e, 0])
+            ys.append(p[e, 1])
+            circ.append(k)
+            theta.append(float(t[e]))
+            arcid.append(int(a[e]))
+            partner.append(1)
+            seglen.append(float(np.hypot(*(goal - p[e]))))
+            on_circle[k].append(u)
+
+    def materialize(k: int) -> None:
+        others = np.flatnonzero(~done)
+        others = others[others != k]
+        if len(others):
+            th1, th2, _ = bitangents(nd[k], nd[others])
+            kk2 = np.repeat(others, 4)
+            t1, t2 = th1.ravel(), th2.ravel()
+            a1 = look.lookup(np.full(len(t1), k), t1)
+            a2 = look.lookup(kk2, t2)
+            ok = (a1 >= 0) & (a2 >= 0)
+            if np.any(ok):
+                t1, t2, a1, a2, kk2 = t1[ok], t2[ok], a1[ok], a2[ok], kk2[ok]
+                p = nd[k, :2] + nd[k, 2] * np.column_stack([np.cos(t1), np.sin(t1)])
+                q = nd[kk2, :2] + nd[kk2, 2:3] * np.column_stack([np.cos(t2), np.sin(t2)])
+                free = checker.free(p, q, np.full(len(t1), node_discs[k]), node_discs[kk2])
+                f = np.flatnonzero(free)
+                add_pairs(np.full(len(f), k), t1[f], a1[f], kk2[f], t2[f], a2[f], p[f], q[f])
+        add_goal_edges(k)
+        done[k] = True
+        # arc edges between consecutive nodes on the same usable arc
+        nodes = on_circle[k]
+        arcs = look.arcs[k]
+        by_arc: dict[int, list[tuple[float, int]]] = {}
+        for v in nodes:
+            a, b, _ = arcs[arcid[v]]
+            t = theta[v]
+            if t < a - 1e-9:
+                t += TWO_PI
+            by_arc.setdefault(arcid[v], []).append((t, v))
+        for a_id, lst in by_arc.items():
+            lst.sort()
+            a, b, full = arcs[a_id]
+            for (t0, v0), (t1_, v1) in zip(lst[:-1], lst[1:], strict=True):
+                arc_next[v0] = (v1, t1_ - t0)
+                arc_prev[v1] = (v0, t1_ - t0)
+            if full and len(lst) > 1:
+                (t0, v0), (t1_, v1) = lst[-1], lst[0]
+                arc_next[v0] = (v1, t1_ + TWO_PI - t0)
+                arc_prev[v1] = (v0, t1_ + TWO_PI - t0)
+
+    def expand_start() -> None:
+        if len(nd):
+            t = point_tangents(start, nd)
+            kk = np.repeat(np.arange(len(nd)), 2)
+            t = t.ravel()
+            a = look.lookup(kk, t)
+            ok = a >= 0
+            t, a, kk = t[ok], a[ok], kk[ok]
+            q = nd[kk, :2] + nd[kk, 2:3] * np.column_stack([np.cos(t), np.sin(t)])
+            p = np.tile(start, (len(t), 1))
+            free = checker.free(p, q, np.full(len(t), -1), node_discs[kk])
+            for e in np.flatnonzero(free):
+                u = len(xs)
+                xs.append(q[e, 0])
+                ys.append(q[e, 1])
+                circ.append(int(kk[e]))
+                theta.append(float(t[e]))
+                arcid.append(int(a[e]))
+                partner.append(0)
+                seglen.append(float(np.hypot(*(q[e] - start))))
+                on_circle[int(kk[e])].append(u)
+                start_edges.append(u)
+
+    gx, gy = float(goal[0]), float(goal[1])
+
+    def h(v: int) -> float:
+        return float(np.hypot(xs[v] - gx, ys[v] - gy))
+
+    g: dict[int, float] = {0: 0.0}
+    parent: dict[int, tuple[int, int, float]] = {}  # node -> (prev, kind, sweep)
+    heap: list[tuple[float, float, int]] = [(h(0), 0.0, 0)]
+    closed: set[int] = set()
+    expanded = 0
+
+    def relax(u: int, v: int, w: float, kind: int, sweep: float) -> None:
+        nv = g[u] + w
+        if nv < g.get(v, np.inf):
+            g[v] = nv
+            parent[v] = (u, kind, sweep)
+            heapq.heappush(heap, (nv + h(v), nv, v))
+
+    while heap:
+        _, gv, v = heapq.heappop(heap)
+        if v in closed or gv > g.get(v, np.inf):
+            continue
+        closed.add(v)
+        expanded += 1
+        if v == 1:
+            break
+        if v == 0:
+            if checker.free(start[None], goal[None], np.array([-1]), np.array([-1]))[0]:
+                relax(0, 1, float(np.hypot(*(goal - start))), 0, 0.0)
+            expand_start()
+            for u in start_edges:
+                relax(0, u, seglen[u], 0, 0.0)
+            continue
+        k = circ[v]
+        if not done[k]:
+            materialize(k)
+        relax(v, partner[v], seglen[v], 0, 0.0)
+        r = float(nd[k, 2])
+        if v in arc_next:
+            u, dt = arc_next[v]
+            relax(v, u, r * dt, 1, dt)
+        if v in arc_prev:
+            u, dt = arc_prev[v]
+            relax(v, u, r * dt, 1, -dt)
+
+    stats = SearchStats(
+        n_nodes=len(xs),
+        n_expanded=expanded,
+        n_circles=int(done.sum()),
+        n_segment_tests=checker.n_tests,
+    )
+    if 1 not in closed:
+        return None, stats
+    chain = [1]
+    while chain[-1] != 0:
+        chain.append(parent[chain[-1]][0])
+    chain.reverse()
+    pieces: list[Segment | Arc] = []
+    for u, v in zip(chain[:-1], chain[1:], strict=True):
+        _, kind, sweep = parent[v]
+        pu = np.array([xs[u], ys[u]])
+        pv = np.array([xs[v], ys[v]])
+        if kind == 0:
+            if np.hypot(*(pv - pu)) > 0:
+                pieces.append(Segment(pu, pv))
+            continue
+        k = circ[u]
+        c, r = nd[k, :2].copy(), float(nd[k, 2])
+        last = pieces[-1] if pieces else None
+        if (
+            isinstance(last, Arc)
+            and np.array_equal(last.center, c)
+            and last.radius == r
+            and np.sign(last.sweep) == np.sign(sweep)
+        ):
+            pieces[-1] = Arc(c, r, last.theta0, last.sweep + sweep)
+        elif sweep != 0:
+            pieces.append(Arc(c, r, theta[u], sweep))
+    return Path(tuple(pieces), start, goal, spacing=spacing), stats
