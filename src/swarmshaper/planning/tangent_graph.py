@@ -331,6 +331,7 @@ def shortest_path(
     scale = float(np.max(np.abs(np.concatenate([discs.ravel(), start, goal])))) + 1.0
     checker = SegmentChecker(discs, eps=1e-10 * scale)
     nd = discs[node_discs]
+
     look = _Usable(usable, tol=1e-12)
 
     # node storage (0 = start, 1 = goal)
