@@ -70,7 +70,7 @@ def test_memory_prevents_return():
     prot = PROTOCOLS.get("ch2-conflict")(D, ProtocolOptions(20.0, 25.0))
     v = view(0, 1, [[3.0, 4.0], [-7.0, 4.0]], [1, 2], [1, 0])
     # without memory the best point for a robot 10 m right of... compute the unconstrained best
-    free = resolve_conflict(v, 0, D, {0, 1}, 25.0)
+    free = resolve_conflict(v, D, {0, 1}, 25.0)
     assert 4 in free and 2 in free
     mem = Ch2Memory(points={1, 2})  # robot was at d2 before: it must not go back
     dec = prot.decide(v, mem)

@@ -349,6 +349,14 @@ def reproduce(
     return written
 
 
+def _save(fig, path: Path) -> Path:
+    from swarmshaper.analysis.plots import _plt
+
+    fig.savefig(path, dpi=120)
+    _plt().close(fig)
+    return path
+
+
 def _figures(out: Path, seed: int, by: dict[str, list[dict[str, Any]]]) -> list[Path]:
     from swarmshaper.analysis.plots import _plt, plot_degree, plot_objective_map, plot_paths
 
@@ -361,16 +369,12 @@ def _figures(out: Path, seed: int, by: dict[str, list[dict[str, Any]]]) -> list[
         fig, ax = plt.subplots(figsize=(7, 6.5), constrained_layout=True)
         plot_paths(rec, ax, title=f"Figure 2.2 analogue: paths under {p} (seed {seed})")
         f = out / f"fig_2_2_paths_{p}.png"
-        fig.savefig(f, dpi=120)
-        plt.close(fig)
-        paths.append(f)
+        paths.append(_save(fig, f))
     fig, ax = plt.subplots(figsize=(6, 6), constrained_layout=True)
     plot_objective_map(np.asarray(THESIS["objective_map"], float), ax, r=THESIS["control_range"])
     ax.set_title("Figure 2.3 analogue: objective map (grey: pairs within r)")
     f = out / "fig_2_3_objective_map.png"
-    fig.savefig(f, dpi=120)
-    plt.close(fig)
-    paths.append(f)
+    paths.append(_save(fig, f))
     fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
     for p, rec in recs.items():
         plot_degree(rec, ax, label=p)
@@ -378,9 +382,7 @@ def _figures(out: Path, seed: int, by: dict[str, list[dict[str, Any]]]) -> list[
     ax.legend()
     ax.set_title(f"Figure 2.4 analogue: degree of d(X) (seed {seed})")
     f = out / "fig_2_4_degree.png"
-    fig.savefig(f, dpi=120)
-    plt.close(fig)
-    paths.append(f)
+    paths.append(_save(fig, f))
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.5), constrained_layout=True)
     names = list(by)
     for ax, key in zip(axes, ("t_m", "t_converged", "path_ratio"), strict=True):
@@ -390,7 +392,5 @@ def _figures(out: Path, seed: int, by: dict[str, list[dict[str, Any]]]) -> list[
         ax.tick_params(axis="x", rotation=30)
         ax.grid(alpha=0.3)
     f = out / "fig_distributions.png"
-    fig.savefig(f, dpi=120)
-    plt.close(fig)
-    paths.append(f)
+    paths.append(_save(fig, f))
     return paths

@@ -48,7 +48,6 @@ def locate_conflict(view: LocalView, D: np.ndarray, alpha: float) -> int | None:
 
 def resolve_conflict(
     view: LocalView,
-    winner: int,
     D: np.ndarray,
     memory_points: set[int],
     control_range: float,
@@ -87,7 +86,7 @@ class ConflictProtocol(Ch2Protocol):
         memory.points |= held_now
 
         def admissible() -> list[int]:
-            return resolve_conflict(view, winner, self.D, memory.points, self.options.control_range)
+            return resolve_conflict(view, self.D, memory.points, self.options.control_range)
 
         cand, exhausted = self._fallback(memory, held_now, admissible)
         if not cand:
