@@ -104,7 +104,7 @@ def test_exclusive_area_methods_agree(seed):
     rng = np.random.default_rng(200 + seed)
     d = random_scene(rng, 14, side=6.0)
     for i in range(len(d)):
-        a = exclusive_area(d, i, method="inclusion-exclusion")
+        a = exclusive_area(d, i, method="inclusion-exclusion", max_neighbours=16)
         b = exclusive_area(d, i, method="union")
         assert a == pytest.approx(b, abs=1e-9 * np.pi * d[i, 2] ** 2 + 1e-12)
 
@@ -164,3 +164,40 @@ def test_disc_over_a_hole_is_kept():
     res = filter_discs(d)
     assert list(res.removed) == [13]  # smallest first: the plug lies inside the big disc
     assert union_area(d[res.kept]) == pytest.approx(union_area(d), rel=1e-9)
+
+
+def test_union_area_property_based():
+    hypothesis = pytest.importorskip("hypothesis")
+    st = hypothesis.strategies
+
+    disc = st.tuples(
+        st.floats(0, 6, allow_nan=False), st.floats(0, 6, allow_nan=False), st.floats(0.2, 2.5)
+    )
+
+    @hypothesis.settings(max_examples=40, deadline=None, derandomize=True)
+    @hypothesis.given(st.lists(disc, min_size=1, max_size=12))
+    def check(rows):
+        d = np.array(rows, dtype=float)
+        lo, hi = polygon_area_bracket(d, m=128)
+        a = union_area(d)
+        assert lo - 1e-9 <= a <= hi + 1e-9
+        kept = filter_discs(d).kept
+        assert union_area(d[kept]) == pytest.approx(a, rel=1e-9)
+
+    check()
+
+
+def test_four_disc_grouping_of_figure_6_4():
+    # S_3^{1'2} = S_3 - S_31' - S_32 + S_31'2 with P_1' = P_1 + P_4,
+    # S_31' = S_13 + S_34 - S_134 and S_31'2 = S_312 + S_342 - S_1234
+    p1, p2, p3, p4 = [0.0, 0, 1.2], [2.2, 0.3, 1.1], [1.1, 0.6, 1.0], [0.9, 1.8, 1.0]
+    d = np.array([p1, p2, p3, p4])
+
+    def s(*discs):
+        return common_area(np.array(discs))
+
+    s31p = s(p1, p3) + s(p3, p4) - s(p1, p3, p4)
+    s31p2 = s(p3, p1, p2) + s(p3, p4, p2) - s(p1, p2, p3, p4)
+    s3 = np.pi * p3[2] ** 2 - s31p - s(p3, p2) + s31p2
+    assert exclusive_area(d, 2) == pytest.approx(s3, abs=1e-12)
+    assert exclusive_area(d, 2, method="union") == pytest.approx(s3, abs=1e-9)

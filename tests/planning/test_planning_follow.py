@@ -134,3 +134,11 @@ def test_follow_params_validation():
         FollowParams(tau=0.0)
     with pytest.raises(InputError):
         FollowParams(sigma_reading="other")
+
+
+def test_defaults_are_the_thesis_values():
+    # Section 6.5: R = 3 m, tau = 0.01 s, omega_0 = 0.1, v_up = 20 m/s,
+    # sigma_l^1 = sigma_r^1 = 0.5, sigma_l^2 = sigma_r^2 = 1
+    p = FollowParams()
+    assert (p.radius, p.tau, p.omega_0, p.v_up) == (3.0, 0.01, 0.1, 20.0)
+    assert (p.sigma_l_1, p.sigma_r_1, p.sigma_l_2, p.sigma_r_2) == (0.5, 0.5, 1.0, 1.0)

@@ -265,3 +265,21 @@ def test_duplicates_and_nested_discs():
     c = plan([-4, 0], [9, 0.2], d[[0, 3]])
     assert a.length == pytest.approx(c.length, rel=1e-12)
     assert b.length == pytest.approx(c.length, rel=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_matches_independent_reference(seed):
+    from _planning_reference import reference_length
+
+    rng = np.random.default_rng(5000 + seed)
+    n = int(rng.integers(2, 12))
+    d = np.column_stack([rng.uniform(0, 15, (n, 2)), rng.uniform(0.5, 2.5, n)])
+    s = free_point(rng, d, 15.0, 0.01)
+    g = free_point(rng, d, 15.0, 0.01)
+    ref = reference_length(s, g, d)
+    for prune in (True, False):
+        res = plan(s, g, d, prune=prune)
+        if np.isfinite(ref):
+            assert res.length == pytest.approx(ref, rel=1e-9)
+        else:
+            assert not res.reachable

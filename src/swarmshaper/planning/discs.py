@@ -476,7 +476,7 @@ def common_area(discs: np.ndarray) -> float:
 
 
 def exclusive_area(
-    discs: np.ndarray, i: int, *, method: str = "auto", max_neighbours: int = 16
+    discs: np.ndarray, i: int, *, method: str = "auto", max_neighbours: int = 10
 ) -> float:
     """Area of disc ``i`` not covered by any other disc (the ``S_i^{...}`` of Section 6.2).
 
@@ -617,7 +617,10 @@ def filter_discs(discs: np.ndarray) -> FilterResult:
     condition reversed).  Discs are examined from the smallest radius up, each
     against the discs still kept; removing one covered disc at a time never
     changes the union, so the kept discs have exactly the union of the input.
-    Of a group of identical discs the lowest index is kept.
+    The kept set is minimal (no kept disc is covered by the other kept discs,
+    because each was tested against a superset of them) but, depending on the
+    order, not necessarily the smallest possible.  Of a group of identical discs
+    the lowest index is kept.
 
     Parameters
     ----------

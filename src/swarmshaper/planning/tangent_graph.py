@@ -190,9 +190,11 @@ class SegmentChecker:
             ok &= (ij[..., 0] < self.shape[0]) & (ij[..., 1] < ny)
             seg = np.broadcast_to(np.arange(len(act))[:, None], ok.shape)[ok]
             cell = ij[..., 0][ok] * ny + ij[..., 1][ok]
-            key = np.unique(seg.astype(np.int64) * (len(self.cell_start)) + cell)
-            seg = key // len(self.cell_start)
-            cell = key % len(self.cell_start)
+            # consecutive samples of a segment often share a cell: drop repeats
+            key = seg.astype(np.int64) * len(self.cell_start) + cell
+            first = np.ones(len(key), dtype=bool)
+            first[1:] = key[1:] != key[:-1]
+            seg, cell = seg[first], cell[first]
             a, b = self.cell_start[cell], self.cell_start[cell + 1]
             cnt = b - a
             if cnt.sum():
