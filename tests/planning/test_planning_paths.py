@@ -283,3 +283,46 @@ def test_matches_independent_reference(seed):
             assert res.length == pytest.approx(ref, rel=1e-9)
         else:
             assert not res.reachable
+
+
+def test_enclosure_is_found_without_search():
+    d = ring(16, 5.0, 1.2)
+    res = plan([-10, 0], [0, 0], d)
+    assert not res.reachable and res.enclosing_cluster == 0
+    assert res.stats.n_expanded == 0
+    # start and goal in two different holes of one conglomerate (a figure eight)
+    eight = np.concatenate([ring(16, 5.0, 1.2), ring(16, 5.0, 1.2, centre=(9.0, 0.0))])
+    res = plan([-1, 0], [10, 0], eight)
+    assert not res.reachable and res.stats.n_expanded == 0
+    assert plan([-1, 0], [-0.5, 1], eight).reachable
+    # nested rings: the goal inside the inner ring, the start between the rings
+    nested = np.concatenate([ring(30, 10.0, 1.5), ring(12, 3.0, 1.0)])
+    assert not plan([0, 6.5], [0, 0], nested).reachable
+    assert not plan([20, 0], [0, 6.5], nested).reachable
+    assert plan([0, 6.5], [6.5, 0], nested).reachable
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_winding_shortcut_agrees_with_search(seed, monkeypatch):
+    """Random mazes of rings with gaps: the shortcut never contradicts the search."""
+    import swarmshaper.planning.api as api
+
+    rng = np.random.default_rng(9000 + seed)
+    parts = []
+    centres = rng.uniform(0, 30, (3, 2))
+    for c in centres:
+        k = int(rng.integers(10, 18))
+        r_ring = rng.uniform(3, 6)
+        keep = rng.random(k) > (0.15 if seed % 2 else 0.0)
+        parts.append(ring(k, r_ring, 1.1 * np.pi * r_ring / k + 0.2, centre=c)[keep])
+    d = np.concatenate(parts)
+    s = free_point(rng, d, 30.0, 0.01)
+    g = centres[0] if seed % 4 < 2 else free_point(rng, d, 30.0, 0.01)
+    if np.any(np.hypot(*(d[:, :2] - g).T) <= d[:, 2] + 0.01):
+        g = free_point(rng, d, 30.0, 0.01)
+    res = plan(s, g, d)
+    monkeypatch.setattr(api, "separating_component", lambda *a, **k: None)
+    ref = plan(s, g, d)  # the search alone
+    assert res.reachable == ref.reachable
+    if ref.reachable:
+        assert res.length == pytest.approx(ref.length, rel=1e-12)

@@ -10,6 +10,13 @@
    path, and only along their hull arcs;
 4. search the tangent graph with A* (Section 6.4).
 
+Before step 4 a winding-number test
+(:func:`~swarmshaper.planning.clusters.separating_component`) checks whether a
+loop of the union's boundary separates start from goal (one of them enclosed, or
+the two in different holes); if so the goal is unreachable and no search is run.
+The search would reach the same verdict, only after exploring everything
+reachable.
+
 Step 3 rests on this fact: if a connected union of discs has start and goal
 outside its convex hull and no other obstacle reaches into the hull, a shortest
 path never enters the hull's interior (a pocket of the hull is entered and left
@@ -34,7 +41,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from swarmshaper.errors import InputError
-from swarmshaper.planning.clusters import connected_components, disc_hull
+from swarmshaper.planning.clusters import connected_components, disc_hull, separating_component
 from swarmshaper.planning.discs import (
     TWO_PI,
     _complement,
@@ -79,6 +86,9 @@ class PlanResult:
         Wall-clock planning time (s).
     stats
         Search bookkeeping (:class:`~swarmshaper.planning.tangent_graph.SearchStats`).
+    enclosing_cluster
+        When unreachability was proved without a search: the index into
+        ``clusters`` of the conglomerate enclosing start or goal (else None).
     """
 
     path: Path | None
@@ -92,6 +102,7 @@ class PlanResult:
     n_arcs: int
     plan_time_s: float
     stats: SearchStats
+    enclosing_cluster: int | None = None
 
 
 def validate_point(value: object, field: str) -> np.ndarray:
@@ -209,6 +220,23 @@ def plan(
     comps = connected_components(d, tol=tol)
     nbrs = neighbour_lists(d)
     usable = [uncovered_arcs(d, i, nbrs[i]) for i in range(len(d))]
+    clusters = tuple(tuple(int(kept[v]) for v in comp) for comp in comps)
+    wall = separating_component(d, comps, usable, start_a, goal_a, tol=1e3 * tol)
+    if wall is not None:  # one of start, goal is enclosed: no search needed
+        return PlanResult(
+            path=None,
+            reachable=False,
+            length=float("inf"),
+            kept=kept,
+            removed=removed,
+            clusters=clusters,
+            pruned_clusters=(),
+            n_segments=0,
+            n_arcs=0,
+            plan_time_s=time.perf_counter() - t0,
+            stats=SearchStats(n_nodes=2, n_expanded=0, n_circles=0, n_segment_tests=0),
+            enclosing_cluster=wall,
+        )
     # touching discs: cut both circles' usable arcs at the touch point
     tpairs, tpoints = touching_pairs(d, tol)
     for (i, j), pt in zip(tpairs, tpoints, strict=True):
@@ -259,7 +287,6 @@ def plan(
         [usable[i] for i in node_idx],
         spacing=spacing,
     )
-    clusters = tuple(tuple(int(kept[v]) for v in comp) for comp in comps)
     return PlanResult(
         path=path,
         reachable=path is not None,
@@ -272,6 +299,7 @@ def plan(
         n_arcs=path.n_arcs if path is not None else 0,
         plan_time_s=time.perf_counter() - t0,
         stats=stats,
+        enclosing_cluster=None,
     )
 
 

@@ -43,8 +43,11 @@ __all__ = [
     "DiscHull",
     "connected_components",
     "disc_hull",
+    "hull_arc_intervals",
     "identify_clusters",
+    "boundary_loops",
     "segment_test",
+    "separating_component",
 ]
 
 
@@ -389,3 +392,152 @@ def identify_clusters(discs: np.ndarray, *, tol: float | None = None) -> Cluster
         k for k, comp in enumerate(comps) if tuple(int(v) for v in comp) not in set(maximal)
     ]
     return ClusterResult(components=comps, convex=maximal, non_convex=non_convex)
+
+
+def boundary_loops(
+    discs: np.ndarray, arcs: list[np.ndarray], *, tol: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Chain the uncovered arcs into the closed loops of the union's boundary.
+
+    Every uncovered arc ends where another begins (at an intersection point of
+    two circles); arcs are grouped by joining each end point to the start point
+    nearest to it.
+
+    Parameters
+    ----------
+    discs
+        ``(n, 3)`` discs.
+    arcs
+        Per disc, uncovered arcs (interval sets in ``[0, 2 pi]``).
+    tol
+        Largest distance (m) between an end point and the start point it joins.
+
+    Returns
+    -------
+    rows
+        ``(m, 3)`` arcs ``[disc, a, b]`` (pieces split at angle 0 are joined).
+    group
+        ``(m,)`` loop id of each arc.
+    closed
+        ``(g,)`` bool, per loop id, whether the arcs of the loop were matched one to
+        one (each end to a start within ``tol``, each start used once), so that the
+        loop is a union of closed curves.
+    """
+    from scipy.spatial import cKDTree
+
+    rows = []
+    for i, iv in enumerate(arcs):
+        iv = np.asarray(iv).reshape(-1, 2)
+        if len(iv) == 0 or (len(iv) == 1 and iv[0, 1] - iv[0, 0] >= TWO_PI - 1e-15):
+            continue  # no arcs, or a full circle (its own loop, winding 0 from outside)
+        pieces = [list(r) for r in iv]
+        if len(pieces) > 1 and pieces[0][0] <= 0.0 and pieces[-1][1] >= TWO_PI:
+            first = pieces.pop(0)
+            pieces[-1][1] = first[1] + TWO_PI
+        rows.extend((i, a, b) for a, b in pieces)
+    rows_a = np.array(rows, dtype=float).reshape(-1, 3)
+    m = len(rows_a)
+    if m == 0:
+        return rows_a, np.zeros(0, dtype=int), np.zeros(0, dtype=bool)
+    d = discs[rows_a[:, 0].astype(int)]
+
+    def pt(t: np.ndarray) -> np.ndarray:
+        return d[:, :2] + d[:, 2:3] * np.column_stack([np.cos(t), np.sin(t)])
+
+    starts, ends = pt(rows_a[:, 1]), pt(rows_a[:, 2])
+    dist, nxt = cKDTree(starts).query(ends)
+    parent = np.arange(m)
+
+    def find(k: int) -> int:
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+
+    for k in range(m):
+        if dist[k] <= tol:
+            ra, rb = find(k), find(int(nxt[k]))
+            if ra != rb:
+                parent[max(ra, rb)] = min(ra, rb)
+    root = np.array([find(k) for k in range(m)])
+    _, group = np.unique(root, return_inverse=True)
+    closed = np.ones(group.max() + 1, dtype=bool)
+    closed[group[dist > tol]] = False
+    # the matching must be one-to-one, so that each loop is a union of cycles
+    hits = np.bincount(nxt[dist <= tol], minlength=m)
+    closed[group[hits != 1]] = False
+    return rows_a, group, closed
+
+
+def _winding(discs: np.ndarray, rows: np.ndarray, group: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Winding number of each loop around ``p`` (a point outside every disc)."""
+    d = discs[rows[:, 0].astype(int)]
+    a0 = np.arctan2(
+        d[:, 1] + d[:, 2] * np.sin(rows[:, 1]) - p[1], d[:, 0] + d[:, 2] * np.cos(rows[:, 1]) - p[0]
+    )
+    a1 = np.arctan2(
+        d[:, 1] + d[:, 2] * np.sin(rows[:, 2]) - p[1], d[:, 0] + d[:, 2] * np.cos(rows[:, 2]) - p[0]
+    )
+    # seen from outside its disc an arc subtends less than pi, so the wrapped
+    # difference is its swept angle
+    sweep = np.angle(np.exp(1j * (a1 - a0)))
+    out = np.zeros(group.max() + 1 if len(group) else 0)
+    np.add.at(out, group, sweep)
+    return out / TWO_PI
+
+
+def separating_component(
+    discs: np.ndarray,
+    components: list[np.ndarray],
+    arcs: list[np.ndarray],
+    p: np.ndarray,
+    q: np.ndarray,
+    *,
+    tol: float = 1e-7,
+) -> int | None:
+    """A conglomerate whose boundary separates points ``p`` and ``q``, if any.
+
+    The boundary of the union consists of closed loops (:func:`boundary_loops`).
+    The winding number of a closed loop is the same at any two points joined by a
+    path that avoids the loop; a path in the free space avoids every loop.  So if
+    some loop winds a different number of times around ``p`` and around ``q``, no
+    free path joins them.  Conversely, if ``p`` lies in a hole of a conglomerate
+    and ``q`` does not lie in the same hole, the loop bounding that hole winds
+    around exactly one of them.  The test is therefore exact whenever the loops
+    are chained correctly; loops that could not be closed are ignored (which can
+    only make the answer None, never a wrong separation).
+
+    Parameters
+    ----------
+    discs
+        ``(n, 3)`` discs.
+    components
+        Conglomerates (index arrays) partitioning the discs.
+    arcs
+        Per disc, the uncovered arcs (interval sets in ``[0, 2 pi]``).
+    p, q
+        ``(2,)`` points outside every disc.
+    tol
+        End-point matching tolerance (m) for chaining the loops.
+
+    Returns
+    -------
+    int or None
+        Index into ``components`` of a separating conglomerate, or None.
+    """
+    if len(discs) == 0:
+        return None
+    rows, group, closed = boundary_loops(discs, arcs, tol=tol)
+    if len(rows) == 0:
+        return None
+    wp = _winding(discs, rows, group, np.asarray(p, dtype=float))
+    wq = _winding(discs, rows, group, np.asarray(q, dtype=float))
+    integral = (np.abs(wp - np.round(wp)) < 1e-6) & (np.abs(wq - np.round(wq)) < 1e-6)
+    sep = np.flatnonzero(closed & integral & (np.round(wp) != np.round(wq)))
+    if len(sep) == 0:
+        return None
+    label = np.empty(len(discs), dtype=int)
+    for c, comp in enumerate(components):
+        label[comp] = c
+    first_arc = int(np.flatnonzero(group == sep[0])[0])
+    return int(label[int(rows[first_arc, 0])])

@@ -74,9 +74,11 @@ class FollowParams:
     v_up
         Bound on ``|v_l + v_r|`` (m/s) above which the speed is not increased.
     sigma_l_1, sigma_r_1
-        Wheel-speed steps of the rotation term (m/s per period).
+        ``sigma^1`` wheel-speed steps (m/s per period): the speed ("shift") term
+        under the default prose reading, the rotation term under the printed one.
     sigma_l_2, sigma_r_2
-        Wheel-speed steps of the speed term (m/s per period).
+        ``sigma^2`` wheel-speed steps (m/s per period): the rotation term under the
+        prose reading, the speed term under the printed one.
     sigma_reading
         ``"prose"`` (default) or ``"printed"``: which sigma multiplies which term
         (see the module docstring).

@@ -11,6 +11,13 @@ has one node per end point of a free tangent segment:
 * arcs: between consecutive nodes of one circle when both lie on the same usable
   arc (an arc of the circle that no other disc covers).
 
+These are the thesis's three kinds of path: point to cluster (Figure 6.10: of
+the tangents from a point only those touching the contour are eligible), cluster
+to cluster (Figure 6.11: a path that leaves both contours on one side is an outer
+common tangent, one that divides them an inner tangent) and within a cluster
+(Figure 6.12: along the contour between two of its points).  The thesis's
+dynamic programming over them is the shortest-path search below.
+
 The graph is never built in full.  A* (Euclidean heuristic, which is consistent)
 creates a circle's segments only when the first node on that circle is taken
 from the queue; at that moment all segments touching the circle exist, so its
