@@ -94,6 +94,51 @@ def simulate(scenario: Path, seed: int | None, out_dir: Path | None, as_json: bo
             click.echo(f"wrote {out_dir}/summary.json, recording.npz, trajectories.png")
 
 
+@cli.command("plan")
+@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Write summary.json, path.csv, plan.png (and follow.png) here.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print exactly one JSON object on stdout.")
+def plan_cmd(scenario: Path, out_dir: Path | None, as_json: bool) -> None:
+    """Shortest path among disc obstacles for SCENARIO (Chapter 6), optionally followed."""
+    from swarmshaper.planning.report import run_plan
+    from swarmshaper.planning.scenario import load_plan_scenario
+
+    try:
+        sc = load_plan_scenario(scenario)
+        report = run_plan(sc)
+    except InputError as e:
+        _fail_input(e if e.file else e.in_file(str(scenario)))
+    if out_dir is not None:
+        report.save(out_dir)
+    m = report.metrics
+    if as_json:
+        click.echo(json.dumps(m))
+        return
+    if m["reachable"]:
+        line = (
+            f"{m['scenario']}: length {m['length']:.4f} m, {m['n_segments']} segments, "
+            f"{m['n_arcs']} arcs; discs {m['n_discs_in']} in, {m['n_discs_kept']} kept, "
+            f"{m['n_clusters']} clusters; planned in {m['plan_time_s']:.3f} s"
+        )
+    else:
+        line = f"{m['scenario']}: goal unreachable (enclosed by obstacles)"
+    if "reached" in m:
+        line += (
+            f"; follower {'reached the goal in ' + format(m['follow_time_s'], '.2f') + ' s'}"
+            if m["reached"]
+            else "; follower did NOT reach the goal"
+        )
+    click.echo(line)
+    if out_dir is not None:
+        click.echo(f"wrote {out_dir}/")
+
+
 @cli.group()
 def reproduce() -> None:
     """Regenerate a thesis chapter's simulation study."""
@@ -130,6 +175,22 @@ def reproduce_ch2(runs: int, out_dir: Path, seed: int) -> None:
     except InputError as e:
         _fail_input(e)
     for p in paths:
+        click.echo(f"wrote {p}")
+
+
+@reproduce.command("ch6")
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("out/ch6"),
+    show_default=True,
+)
+def reproduce_ch6(out_dir: Path) -> None:
+    """Chapter 6: filtering, clusters, optimal path and path following (Figs 6.6-6.19)."""
+    from swarmshaper.experiments.ch6 import reproduce
+
+    for p in reproduce(out_dir):
         click.echo(f"wrote {p}")
 
 

@@ -1,0 +1,252 @@
+"""Planning scenario files (``swarmshaper plan``): TOML -> validated inputs.
+
+Keys (documented in ``docs/scenarios.md``)::
+
+    name = "one-disc"
+    start = [x, y]
+    goal = [x, y]
+    robot_radius = 0.0            # clearance: every disc is inflated by it
+    prune = true                  # cluster pruning (same length either way)
+    obstacles_file = "discs.csv"  # columns x, y, r (header row), optional
+    [[obstacles]]                 # any number of discs, optional
+    x = 0.0
+    y = 0.0
+    r = 1.0
+    [points]                      # optional: obstacle points covered by discs
+    file = "scan.csv"             # columns x, y; or image = "grid.png" + resolution
+    max_radius = 1.0
+    [follow]                      # optional: run the two-wheeled follower
+    radius = 3.0                  # (6.1)-(6.2) parameters, thesis defaults
+
+The obstacles are the union of the three sources.  Every problem is raised
+as one :class:`~swarmshaper.errors.InputError` naming file, field, problem.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from swarmshaper.errors import InputError
+from swarmshaper.planning.api import validate_discs, validate_point
+from swarmshaper.planning.follow import FollowParams
+from swarmshaper.planning.obstacles import discs_from_points, points_from_occupancy_image
+
+__all__ = ["PlanScenario", "load_plan_scenario", "plan_scenario_from_dict", "read_csv_columns"]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class DiscModel(_Model):
+    x: float
+    y: float
+    r: float
+
+
+class PointsModel(_Model):
+    file: str | None = None
+    image: str | None = None
+    resolution: float | None = Field(None, gt=0)
+    threshold: float = Field(0.5, gt=0, lt=1)
+    origin: tuple[float, float] = (0.0, 0.0)
+    max_radius: float = Field(1.0, gt=0)
+    min_radius: float = Field(0.0, ge=0)
+    method: Literal["greedy", "grid"] = "greedy"
+
+
+class FollowModel(_Model):
+    radius: float = 3.0
+    tau: float = 0.01
+    omega_0: float = 0.1
+    v_up: float = 20.0
+    sigma_l_1: float = 0.5
+    sigma_r_1: float = 0.5
+    sigma_l_2: float = 1.0
+    sigma_r_2: float = 1.0
+    sigma_reading: Literal["prose", "printed"] = "prose"
+    brake: bool = True
+    lookahead: float = 1.0
+    goal_tolerance: float = 0.5
+    max_time: float | None = Field(None, gt=0)
+    initial_heading: float | None = None
+
+
+class PlanModel(_Model):
+    name: str = "plan"
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    robot_radius: float = Field(0.0, ge=0)
+    prune: bool = True
+    obstacles: list[DiscModel] = []
+    obstacles_file: str | None = None
+    points: PointsModel | None = None
+    follow: FollowModel | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class PlanScenario:
+    """A validated planning problem.
+
+    Attributes
+    ----------
+    discs
+        ``(n, 3)`` obstacle discs ``[x, y, r]`` (before inflation).
+    follow
+        Follower parameters, or None to plan only.
+    """
+
+    name: str
+    start: np.ndarray
+    goal: np.ndarray
+    discs: np.ndarray
+    robot_radius: float
+    prune: bool
+    follow: FollowParams | None
+    initial_heading: float | None
+    source: str | None = None
+
+
+def read_csv_columns(path: Path, columns: tuple[str, ...], field: str) -> np.ndarray:
+    """Read named numeric columns of a CSV file with a header row.
+
+    Returns
+    -------
+    np.ndarray
+        ``(rows, len(columns))``.
+    """
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise InputError(field, f"cannot read '{path.name}': {e.strerror or e}") from None
+    rows = [r for r in csv.reader(text.splitlines()) if r and any(c.strip() for c in r)]
+    if not rows:
+        raise InputError(field, f"'{path.name}' is empty")
+    header = [c.strip().lower() for c in rows[0]]
+    missing = [c for c in columns if c not in header]
+    if missing:
+        raise InputError(field, f"'{path.name}' needs a header with columns {', '.join(columns)}")
+    idx = [header.index(c) for c in columns]
+    out = []
+    for k, row in enumerate(rows[1:], start=2):
+        try:
+            out.append([float(row[i]) for i in idx])
+        except (ValueError, IndexError):
+            raise InputError(
+                field, f"'{path.name}' line {k}: expected numbers for {', '.join(columns)}"
+            ) from None
+    if not out:
+        raise InputError(field, f"'{path.name}' has a header but no rows")
+    arr = np.asarray(out, dtype=float)
+    if not np.isfinite(arr).all():
+        bad = int(np.flatnonzero(~np.isfinite(arr).all(axis=1))[0]) + 2
+        raise InputError(field, f"'{path.name}' line {bad}: values must be finite")
+    return arr
+
+
+def _loc(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else ("." if out else "") + str(part)
+    return out or "(top level)"
+
+
+def plan_scenario_from_dict(
+    data: dict[str, Any], *, file: str | None = None, base_dir: Path | None = None
+) -> PlanScenario:
+    """Validate a planning scenario given as a dict (parsed TOML)."""
+    try:
+        return _resolve(data, base_dir or Path("."), file)
+    except InputError as e:
+        raise (e.in_file(file) if file else e) from None
+
+
+def _resolve(data: dict[str, Any], base: Path, file: str | None) -> PlanScenario:
+    try:
+        m = PlanModel.model_validate(data)
+    except ValidationError as err:
+        e = err.errors()[0]
+        where = _loc(tuple(e["loc"]))
+        if e["type"] == "extra_forbidden":
+            raise InputError(where, "unknown key") from None
+        if e["type"] == "missing":
+            raise InputError(where, "required key is missing") from None
+        msg = e["msg"].removeprefix("Value error, ")
+        raise InputError(where, msg[0].lower() + msg[1:]) from None
+    start = validate_point(m.start, "start")
+    goal = validate_point(m.goal, "goal")
+    if not math.isfinite(m.robot_radius):
+        raise InputError("robot_radius", "must be finite")
+    parts = [validate_discs([[o.x, o.y, o.r] for o in m.obstacles], "obstacles")]
+    if m.obstacles_file is not None:
+        p = base / m.obstacles_file
+        arr = read_csv_columns(p, ("x", "y", "r"), "obstacles_file")
+        bad = np.flatnonzero(~(arr[:, 2] > 0))
+        if bad.size:
+            raise InputError(
+                "obstacles_file", f"'{p.name}' line {int(bad[0]) + 2}: radius must be positive"
+            )
+        parts.append(arr)
+    if m.points is not None:
+        parts.append(_point_discs(m.points, base))
+    discs = np.vstack(parts) if parts else np.zeros((0, 3))
+    follow = None
+    heading = None
+    if m.follow is not None:
+        kw = m.follow.model_dump()
+        heading = kw.pop("initial_heading")
+        follow = FollowParams(**kw)
+    return PlanScenario(
+        name=m.name,
+        start=start,
+        goal=goal,
+        discs=discs,
+        robot_radius=float(m.robot_radius),
+        prune=m.prune,
+        follow=follow,
+        initial_heading=heading,
+        source=file,
+    )
+
+
+def _point_discs(p: PointsModel, base: Path) -> np.ndarray:
+    if (p.file is None) == (p.image is None):
+        raise InputError("points", "give exactly one of 'file' or 'image'")
+    if p.min_radius > p.max_radius:
+        raise InputError("points.min_radius", "must not exceed points.max_radius")
+    if p.file is not None:
+        pts = read_csv_columns(base / p.file, ("x", "y"), "points.file")
+    else:
+        if p.resolution is None:
+            raise InputError("points.resolution", "required with points.image")
+        try:
+            pts = points_from_occupancy_image(
+                base / p.image, p.resolution, p.threshold, origin=p.origin
+            )
+        except InputError as e:
+            raise InputError("points.image", e.problem) from None
+        if len(pts) == 0:
+            raise InputError("points.image", "no occupied cells in the image")
+    return discs_from_points(pts, max_radius=p.max_radius, min_radius=p.min_radius, method=p.method)
+
+
+def load_plan_scenario(path: str | Path) -> PlanScenario:
+    """Read and validate a planning scenario file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise InputError("(file)", f"cannot read: {e.strerror or e}", str(path)) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError("(toml)", f"malformed TOML: {e}", str(path)) from None
+    return plan_scenario_from_dict(data, file=str(path), base_dir=path.parent)
