@@ -81,9 +81,17 @@ def _metrics_without_wall(m):
     return {k: v for k, v in m.items() if k != "wall_time_s"}
 
 
+def _scenario_for(protocol: str, seed: int):
+    if PROTOCOLS.get(protocol).fixed_size_formation:
+        from swarmshaper.experiments.ch4 import thesis_scenario as ch4_scenario
+
+        return ch4_scenario(2, protocol, activation_probability=0.3, seed=seed)
+    return thesis_scenario(protocol, seed=seed)
+
+
 @pytest.mark.parametrize("protocol", PROTOCOLS.names())
 def test_every_protocol_is_deterministic(protocol):
-    sc = thesis_scenario(protocol, seed=11)
+    sc = _scenario_for(protocol, 11)
     sc = dataclasses.replace(sc, stop=dataclasses.replace(sc.stop, t_max=3.0))
     a, b = run(sc), run(sc)
     assert _metrics_without_wall(a.metrics) == _metrics_without_wall(b.metrics)
@@ -92,10 +100,19 @@ def test_every_protocol_is_deterministic(protocol):
 
 
 @pytest.mark.parametrize(
-    "protocol", ["ch2-conflict", "ch2-most-neighbour", "ch2-conflict-plus", "centralised"]
+    "protocol",
+    [
+        "ch2-conflict",
+        "ch2-most-neighbour",
+        "ch2-conflict-plus",
+        "centralised",
+        "ch4-arbitrary",
+        "ch4-probabilistic",
+        "ch4-arbitrary-plus",
+    ],
 )
 def test_translation_invariance(protocol):
-    sc = thesis_scenario(protocol, seed=4)
+    sc = _scenario_for(protocol, 4)
     sc = dataclasses.replace(sc, stop=dataclasses.replace(sc.stop, t_max=4.0))
     base = run(sc)
     shift = np.array([1234.5, -987.25])

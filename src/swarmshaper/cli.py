@@ -178,6 +178,23 @@ def reproduce_ch2(runs: int, out_dir: Path, seed: int) -> None:
         click.echo(f"wrote {p}")
 
 
+@reproduce.command("ch4")
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("out/ch4"),
+    show_default=True,
+)
+@click.option("--sweep-seeds", type=click.IntRange(min=1), default=3, show_default=True)
+def reproduce_ch4(out_dir: Path, sweep_seeds: int) -> None:
+    """Section 4.5: both teams from the exact starts, Figures 4.2-4.7."""
+    from swarmshaper.experiments.ch4 import reproduce
+
+    for p in reproduce(out_dir, sweep_seeds=sweep_seeds, progress=sys.stderr.isatty()):
+        click.echo(f"wrote {p}")
+
+
 @reproduce.command("ch6")
 @click.option(
     "--out",

@@ -172,6 +172,7 @@ def run(
         "protocol_activations": out.activations,
         "remaps": out.remaps,
         "memory_exhausted": out.memory_exhausted,
+        "valid_activations": out.extra["valid_activations"],
         "outcome": extra["outcome"],
         "final_connectivity": extra["final_connectivity"],
         "theorem_2_3_3": extra["theorem_2_3_3"],

@@ -71,6 +71,7 @@ class FormationModel(_Model):
     threshold: float = Field(0.5, gt=0, lt=1)
     invert: bool = False
     connect_range: float | None = Field(None, gt=0)
+    perturb: bool = False
     _f = field_validator("spacing", "radius", "width", "connect_range")(_finite)
 
 
@@ -96,6 +97,7 @@ class StopModel(_Model):
 class ProtocolOptionsModel(_Model):
     on_memory_exhausted: Literal["reset", "stay"] = "reset"
     alpha: float = Field(1.0e6, gt=0)
+    activation_probability: float | None = Field(None, gt=0, le=1)
 
 
 class RecordModel(_Model):
@@ -106,6 +108,7 @@ class ScenarioModel(_Model):
     name: str = "scenario"
     protocol: str
     seed: int = Field(0, ge=0)
+    activation_probability: float | None = Field(None, gt=0, le=1)
     sensing: SensingModel = SensingModel()
     comms: CommsModel = CommsModel()
     control: ControlModel = ControlModel()
@@ -281,8 +284,16 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
         m = ScenarioModel.model_validate(data)
     except ValidationError as err:
         raise _validation_error(err) from None
-    PROTOCOLS.get(m.protocol)
+    proto_cls = PROTOCOLS.get(m.protocol)
     STOP_RULES.get(m.stop.rule)
+    act = m.activation_probability
+    if act is not None and m.protocol_options.activation_probability is not None:
+        raise InputError(
+            "activation_probability", "give it at the top level or in [protocol_options], not both"
+        )
+    act = act if act is not None else m.protocol_options.activation_probability
+    if m.protocol == "ch4-probabilistic" and act is None:
+        raise InputError("activation_probability", "required by protocol 'ch4-probabilistic'")
     seq = np.random.SeedSequence(m.seed)
     f_rng = np.random.default_rng(seq.spawn(1)[0])
     r = m.robots
@@ -291,6 +302,24 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
         n_robots = len(r.positions)
     D = _build_formation(m.formation, n_robots, m.sensing.range, f_rng, base)
     n = n_robots if n_robots is not None else D.shape[0]
+    if proto_cls.fixed_size_formation:
+        from swarmshaper.protocols.ch4_groups import check_assumption_4_3_1, perturb_formation
+
+        if n != D.shape[0]:
+            raise InputError(
+                "robots.count",
+                f"protocol '{m.protocol}' needs one robot per formation point: "
+                f"{n} robots, {D.shape[0]} points",
+            )
+        if m.formation.perturb:
+            D = perturb_formation(D, f_rng)
+        else:
+            try:
+                check_assumption_4_3_1(D)
+            except InputError as e:
+                raise InputError(
+                    "formation", f"{e.problem} (Assumption 4.3.1; set formation.perturb = true)"
+                ) from None
     init = r.init or ("positions" if r.positions is not None else "random-connected")
     start = None
     if init == "positions":
@@ -332,6 +361,7 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
             control_range=m.control.range,
             alpha=m.protocol_options.alpha,
             on_memory_exhausted=m.protocol_options.on_memory_exhausted,
+            extra={} if act is None else {"activation_probability": act},
         ),
         source=file,
         raw=dict(data),

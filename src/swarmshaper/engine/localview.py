@@ -30,7 +30,10 @@ class LocalView:
     displacements
         ``(k, 2)`` sensed ``x_j - x_i`` to its k sensed neighbours.
     neighbour_ids
-        ``(k,)`` IDs announced by those neighbours (-1 where nothing was heard).
+        ``(k,)`` IDs announced by those neighbours (-1 where nothing was heard);
+        for protocols without communication, the sensor's track labels
+        (:mod:`~swarmshaper.engine.tracking`): opaque, per observer, kept
+        while the neighbour stays in range.
     neighbour_points
         ``(k,)`` map points announced by them (-1 where unknown).
     """

@@ -41,6 +41,9 @@ class Recording:
         ``(S,)`` per-step formation error (m), mean and max ``|u_i|``.
     connected
         ``(S,)`` whether the sensing graph (link type a) was connected.
+    edge_norm_sum
+        ``(S,)`` the norm sum of the robots' control-edge errors, where the
+        protocol reports it (Chapter 4, Figure 4.6), else NaN.
     events
         ``(N, 5)`` int rows ``(step, robot, kind, old_point, new_point)``;
         ``kind`` indexes :data:`EVENT_KINDS`.
@@ -62,6 +65,7 @@ class Recording:
     connected: np.ndarray
     events: np.ndarray
     formation: np.ndarray
+    edge_norm_sum: np.ndarray = field(default_factory=lambda: np.empty(0))
     meta: dict[str, Any] = field(default_factory=dict)
 
     _ARRAYS = (
@@ -74,6 +78,7 @@ class Recording:
         "mean_control",
         "max_control",
         "connected",
+        "edge_norm_sum",
         "events",
         "formation",
     )
@@ -122,6 +127,7 @@ class Recorder:
             "mean_control": [],
             "max_control": [],
             "connected": [],
+            "edge_norm_sum": [],
         }
         self._events: list[tuple[int, int, int, int, int]] = []
 
@@ -157,6 +163,7 @@ class Recorder:
             mean_control=np.array(s["mean_control"]),
             max_control=np.array(s["max_control"]),
             connected=np.array(s["connected"], dtype=bool),
+            edge_norm_sum=np.array(s["edge_norm_sum"]),
             events=ev,
             formation=np.asarray(formation, dtype=float),
             meta=meta,

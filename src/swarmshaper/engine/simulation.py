@@ -23,6 +23,7 @@ from swarmshaper.engine.monitor import Monitor
 from swarmshaper.engine.recorder import Recorder, Recording
 from swarmshaper.engine.sensing import SensingParams, sense
 from swarmshaper.engine.stop import STOP_RULES, StopParams
+from swarmshaper.engine.tracking import Tracker
 from swarmshaper.protocols.base import Protocol
 
 __all__ = ["EngineParams", "SimulationOutput", "simulate"]
@@ -113,6 +114,7 @@ def simulate(
     seq = engine.schedule == "sequential"
     rng_sense, rng_comms, rng_order = rng.spawn(3)
     channel = Channel(comms, sensing.range, n)
+    tracker = None if protocol.uses_comms else Tracker(n)
     record_every = engine.record_every or max(1, n // 50)
     rec = Recorder(record_every)
     mon = Monitor(D, n, stop.tolerance, stop.force_threshold)
@@ -123,11 +125,15 @@ def simulate(
 
     def views() -> tuple[Any, ViewBatch]:
         links = sense(x, sensing, rng_sense)
-        ids, held = channel.receive(links, rng_comms)
+        if tracker is None:
+            ids, held = channel.receive(links, rng_comms)
+        else:
+            ids, held = tracker.labels(links), np.full(links.n_links, -1, dtype=np.int64)
         return links, ViewBatch(links.offsets, links.observer, links.displacement, ids, held, own)
 
     # t0: Initialisation (2.9) from each robot's own sensed displacements
     links, batch = views()
+    rng_trigger = rng_order.spawn(1)[0]
     if protocol.centralised:
         own[:] = protocol.assign(x)  # type: ignore[attr-defined]
     else:
@@ -135,18 +141,20 @@ def simulate(
             own[i] = protocol.initialise(batch.view(i))
     for i in range(n):
         rec.event(0, i, "init", -1, int(own[i]))
-    channel.broadcast(own)
-    if comms.delay == 0:
-        links, batch = views()
     for i in range(n):
         memories[i] = protocol.init_memory(batch.view(i))
+    channel.broadcast(own)
+    if tracker is None and comms.delay == 0:
+        links, batch = views()
+        for i in range(n):
+            memories[i] = protocol.init_memory(batch.view(i))
 
     step = 0
     t = 0.0
     while True:
         if step > 0:
             links, batch = views()
-            trig = np.flatnonzero(protocol.triggered(batch))
+            trig = np.flatnonzero(protocol.triggered(batch, rng_trigger))
             if trig.size:
                 if seq:
                     trig = rng_order.permutation(trig)
@@ -169,7 +177,7 @@ def simulate(
                     rec.event(step, i, "remap", int(own[i]), p)
                     own[i] = p
             channel.broadcast(own)
-        u = protocol.control(batch)
+        u = protocol.control(batch, memories)
         facts = mon.observe(t, x, own, u, links)
         rec.sample(step, t, x, own)
         rec.series(
@@ -179,6 +187,7 @@ def simulate(
             mean_control=facts.mean_control,
             max_control=facts.max_control,
             connected=facts.connected,
+            edge_norm_sum=float(getattr(protocol, "edge_norm_sum", float("nan"))),
         )
         if stop_rule(mon, stop) or step >= n_steps:
             break
@@ -191,6 +200,7 @@ def simulate(
             progress(t)
     rec.force_sample(t, x, own)
     exhausted = sum(getattr(m, "exhausted", 0) for m in memories)
+    valid = sum(getattr(m, "valid", 0) for m in memories)
     recording = rec.finish(dt, D, dict(meta or {}))
     return SimulationOutput(
         monitor=mon,
@@ -201,5 +211,5 @@ def simulate(
         remaps=remaps,
         memory_exhausted=exhausted,
         wall_time_s=time.perf_counter() - wall0,
-        extra={"final_positions": x, "final_points": own.copy()},
+        extra={"final_positions": x, "final_points": own.copy(), "valid_activations": valid},
     )

@@ -89,6 +89,9 @@ class Protocol(ABC):
     centralised: ClassVar[bool] = False
     #: True when the robots broadcast their map points (Chapter 2).
     uses_comms: ClassVar[bool] = True
+    #: True when the team must have exactly as many robots as formation points
+    #: and the formation must satisfy Assumption 4.3.1 (Chapter 4).
+    fixed_size_formation: ClassVar[bool] = False
 
     def __init__(self, formation: np.ndarray, options: ProtocolOptions) -> None:
         self.D = np.asarray(formation, dtype=float)
@@ -102,8 +105,11 @@ class Protocol(ABC):
         """A robot's memory at t0 (after the first broadcasts)."""
         return None
 
-    def triggered(self, batch: ViewBatch) -> np.ndarray:
-        """``(n,)`` which robots run their protocol this step (each from its own row)."""
+    def triggered(self, batch: ViewBatch, rng: np.random.Generator) -> np.ndarray:
+        """``(n,)`` which robots run their protocol this step (each from its own row).
+
+        ``rng`` serves protocols that trigger at random (Protocol 4.4.1).
+        """
         return np.zeros(batch.n, dtype=bool)
 
     def decide(self, view: LocalView, memory: Any) -> Decision:
@@ -111,8 +117,9 @@ class Protocol(ABC):
         return Decision(None, "none")
 
     @abstractmethod
-    def control(self, batch: ViewBatch) -> np.ndarray:
-        """``(n, 2)`` every robot's command, each row from that robot's view only."""
+    def control(self, batch: ViewBatch, memories: list[Any]) -> np.ndarray:
+        """``(n, 2)`` every robot's command; robot i's row uses only its own rows of
+        ``batch`` and ``memories[i]``."""
 
 
 def conflict_flags(batch: ViewBatch) -> np.ndarray:

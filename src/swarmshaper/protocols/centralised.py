@@ -33,5 +33,5 @@ class CentralisedProtocol(Protocol):
     def initialise(self, view: LocalView) -> int:  # pragma: no cover - never called
         raise RuntimeError("the centralised baseline is assigned by the engine")
 
-    def control(self, batch: ViewBatch) -> np.ndarray:
+    def control(self, batch: ViewBatch, memories: list | None = None) -> np.ndarray:
         return displacement_consensus(batch, self.D, None)

@@ -68,10 +68,10 @@ class Ch2Protocol(Protocol):
         held.add(view.own_point)
         return Ch2Memory(points=held)
 
-    def triggered(self, batch: ViewBatch) -> np.ndarray:
+    def triggered(self, batch: ViewBatch, rng: np.random.Generator) -> np.ndarray:
         return conflict_flags(batch)
 
-    def control(self, batch: ViewBatch) -> np.ndarray:
+    def control(self, batch: ViewBatch, memories: list | None = None) -> np.ndarray:
         return displacement_consensus(batch, self.D, self.options.control_range)
 
     def _fallback(self, memory: Ch2Memory, held_now: set[int], compute) -> tuple[list[int], bool]:

@@ -120,7 +120,7 @@ class ConflictPlusProtocol(ConflictProtocol):
 
     name = "ch2-conflict-plus"
 
-    def control(self, batch):
+    def control(self, batch, memories=None):
         from swarmshaper.protocols.controllers import anchor_guard, displacement_consensus
 
         u = displacement_consensus(batch, self.D, None)

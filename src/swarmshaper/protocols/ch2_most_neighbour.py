@@ -102,7 +102,7 @@ class MostNeighbourPlusProtocol(MostNeighbourProtocol):
 
     name = "ch2-most-neighbour-plus"
 
-    def control(self, batch):
+    def control(self, batch, memories=None):
         from swarmshaper.protocols.controllers import anchor_guard, displacement_consensus
 
         u = displacement_consensus(batch, self.D, None)

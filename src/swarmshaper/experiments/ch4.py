@@ -1,0 +1,312 @@
+"""Section 4.5 reproduced: arbitrary formations with no communication, R = 35 m.
+
+``reproduce(out_dir)`` writes
+
+* ``fig_4_2_team1_<variant>.png`` / ``fig_4_4_team2_<variant>.png``: paths of
+  the 8- and 5-robot teams from the thesis's exact starts (4.46)-(4.47), with
+  the formations D_1, D_2 (Figures 4.3 and 4.5) drawn beside them;
+* ``fig_4_6_edge_norm.png``: the norm sum of control edges over time for six
+  robots under Protocol 4.4.1 with the thesis's p = 0.94 (activation
+  probability 0.06), showing the escapes from false mappings;
+* ``fig_4_7_sweep.png`` and ``sweep.csv``: activations and time to formation
+  against the probability for six robots, several seeds per value;
+* ``teams.md/.csv``: every variant on both teams with its outcome and the
+  evidence of why it fails where it fails (remaps, returns to earlier
+  points, time spent with two robots on one point).
+
+The six-robot team (the thesis does not print it) is the first six points
+of D_1 and of the start X_1, which is again D_1 turned by 120 degrees.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarmshaper.runner import run
+from swarmshaper.scenario import Scenario, scenario_from_dict
+
+__all__ = ["reproduce", "thesis_scenario", "THESIS", "VARIANTS", "mapping_evidence"]
+
+THESIS: dict[str, Any] = json.loads(
+    resources.files("swarmshaper.experiments").joinpath("thesis_ch4.json").read_text()
+)
+#: thesis p = 0.94 is read as the probability of NOT running: activation 0.06
+THESIS_P = 0.94
+VARIANTS = ("ch4-arbitrary", "ch4-probabilistic", "ch4-arbitrary-plus")
+
+
+def team(k: int) -> tuple[list[list[float]], list[list[float]]]:
+    """Start and formation of team ``k``: 1 (eight robots), 2 (five) or 6 (six)."""
+    if k == 1:
+        return THESIS["team_1_start"], THESIS["formation_1"]
+    if k == 2:
+        return THESIS["team_2_start"], THESIS["formation_2"]
+    if k == 6:
+        return THESIS["team_1_start"][:6], THESIS["formation_1"][:6]
+    raise ValueError(f"no team {k}")
+
+
+def thesis_scenario(
+    k: int,
+    protocol: str,
+    *,
+    activation_probability: float | None = None,
+    seed: int = 0,
+    t_max: float = 120.0,
+) -> Scenario:
+    """Team ``k`` of Section 4.5 as a scenario (exact start, R = 35 m, dt = 0.01 s)."""
+    start, D = team(k)
+    data: dict[str, Any] = {
+        "name": f"thesis-ch4-team{k}",
+        "protocol": protocol,
+        "seed": seed,
+        "sensing": {"range": THESIS["sensing_range"]},
+        "formation": {"points": D},
+        "robots": {"positions": start},
+        "stop": {"t_max": t_max, "tolerance": 0.1},
+    }
+    if protocol == "ch4-probabilistic" and activation_probability is None:
+        activation_probability = 1.0 - THESIS_P
+    if activation_probability is not None:
+        data["activation_probability"] = activation_probability
+    return scenario_from_dict(data)
+
+
+def mapping_evidence(rec) -> dict[str, Any]:
+    """Why a run failed, from its recording.
+
+    Returns
+    -------
+    dict
+        ``remaps``; ``returns`` (remaps to a point the robot held before: mapping
+        loops); ``duplicate_time_fraction`` (share of steps with two robots
+        claiming one point: disagreeing decisions); ``final_rest`` (whether the
+        team was at rest at the end with the formation unreached: a local
+        minimum).
+    """
+    ev = rec.events
+    remap = ev[ev[:, 2] == 1] if ev.size else ev
+    seen: dict[int, set[int]] = {}
+    returns = 0
+    for _step, robot, _, old, new in remap.tolist():
+        s = seen.setdefault(robot, set())
+        if old >= 0:
+            s.add(old)
+        if new in s:
+            returns += 1
+    deg = rec.degree
+    n = rec.points.shape[1]
+    dup = float(np.mean(deg < n)) if deg.size else 0.0
+    rest = bool(rec.max_control[-1] < 0.05) if rec.max_control.size else False
+    return {
+        "remaps": int(len(remap)),
+        "returns": returns,
+        "duplicate_time_fraction": dup,
+        "final_rest": rest,
+    }
+
+
+def _one(args: tuple[int, str, float | None, int, float]) -> dict[str, Any]:
+    k, protocol, act, seed, t_max = args
+    res = run(thesis_scenario(k, protocol, activation_probability=act, seed=seed, t_max=t_max))
+    m = res.metrics
+    out = {
+        "team": k,
+        "protocol": protocol,
+        "activation_probability": act,
+        "seed": seed,
+        **{
+            key: m[key]
+            for key in (
+                "converged",
+                "outcome",
+                "t_m",
+                "t_converged",
+                "sim_time",
+                "formation_error",
+                "shape_error",
+                "path_ratio",
+                "min_pair_distance",
+                "protocol_activations",
+                "valid_activations",
+                "wall_time_s",
+            )
+        },
+    }
+    out.update(mapping_evidence(res.recording))
+    return out
+
+
+def _pool(jobs, workers, progress):
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), unit="run", leave=False)
+    out = []
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        for r in pool.map(_one, jobs):
+            out.append(r)
+            if bar is not None:
+                bar.update()
+    if bar is not None:
+        bar.close()
+    return out
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def reproduce(
+    out_dir: str | Path,
+    *,
+    t_max: float = 120.0,
+    sweep_probabilities: tuple[float, ...] = (0.02, 0.04, 0.06, 0.1, 0.2, 0.3, 0.5),
+    sweep_seeds: int = 3,
+    sweep_t_max: float = 60.0,
+    progress: bool = False,
+    workers: int | None = None,
+) -> list[Path]:
+    """Run the Section 4.5 study; see the module docstring for the files written."""
+    from swarmshaper.analysis.plots import _plt, plot_objective_map, plot_paths
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    workers = workers or min(4, os.cpu_count() or 1)
+    written: list[Path] = []
+    jobs = [(k, p, None, 0, t_max) for k in (1, 2) for p in VARIANTS]
+    teams = _pool(jobs, workers, progress)
+    keys = list(teams[0])
+    with open(out / "teams.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(teams)
+    written.append(out / "teams.csv")
+    md = [
+        f"# Section 4.5 teams from the thesis's exact starts (t_max {t_max:g} s)",
+        "",
+        "| team | variant | converged | outcome | t_conv (s) | formation error (m) | "
+        "activations | valid | remaps | returns | time with a shared point | at rest at end |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in teams:
+        md.append(
+            f"| {r['team']} ({'8' if r['team'] == 1 else '5'} robots) | {r['protocol']} | "
+            f"{r['converged']} | {r['outcome']} | {r['t_converged'] or '-'} | "
+            f"{r['formation_error']:.3f} | {r['protocol_activations']} | "
+            f"{r['valid_activations']} | {r['remaps']} | {r['returns']} | "
+            f"{100 * r['duplicate_time_fraction']:.0f}% | {r['final_rest']} |"
+        )
+    md += [
+        "",
+        f"ch4-probabilistic runs with activation probability {1 - THESIS_P:.2f} "
+        f"(the thesis's p = {THESIS_P} read as the probability of not running).",
+        "returns: remaps to a point the robot held before (mapping loops); time with a",
+        "shared point: share of steps in which two robots claim one point (disagreeing",
+        "decisions); at rest at end with the formation unreached: a local minimum.",
+    ]
+    (out / "teams.md").write_text("\n".join(md) + "\n")
+    written.append(out / "teams.md")
+
+    plt = _plt()
+    for k, fig_no in ((1, "4_2"), (2, "4_4")):
+        start, D = team(k)
+        for p in VARIANTS:
+            rec = run(thesis_scenario(k, p, t_max=t_max)).recording
+            fig, axes = plt.subplots(
+                1,
+                2,
+                figsize=(13, 6),
+                constrained_layout=True,
+                gridspec_kw={"width_ratios": [1.4, 1]},
+            )
+            plot_paths(
+                rec,
+                axes[0],
+                title=f"Figure {fig_no.replace('_', '.')} analogue: team {k} under {p}",
+            )
+            plot_objective_map(np.asarray(D, float), axes[1])
+            axes[1].set_title(f"Figure {'4.3' if k == 1 else '4.5'}: formation D_{k}")
+            written.append(_save(fig, out / f"fig_{fig_no}_team{k}_{p}.png"))
+    # Figure 4.6: norm sum of control edges, six robots, p = 0.94
+    fig, ax = plt.subplots(figsize=(9, 4.5), constrained_layout=True)
+    for p in ("ch4-probabilistic", "ch4-arbitrary-plus"):
+        act = 1.0 - THESIS_P
+        rec = run(thesis_scenario(6, p, activation_probability=act, t_max=sweep_t_max)).recording
+        ax.plot(rec.step_times, rec.edge_norm_sum, label=f"{p} (activation {act:.2f})")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("norm sum of control edges (m)")
+    ax.set_yscale("symlog", linthresh=1e-2)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title("Figure 4.6 analogue: six robots, thesis p = 0.94")
+    written.append(_save(fig, out / "fig_4_6_edge_norm.png"))
+    # Figure 4.7: the sweep
+    jobs = [
+        (6, p, a, s, sweep_t_max)
+        for p in ("ch4-probabilistic", "ch4-arbitrary-plus")
+        for a in sweep_probabilities
+        for s in range(sweep_seeds)
+    ]
+    sweep = _pool(jobs, workers, progress)
+    with open(out / "sweep.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(sweep[0]))
+        w.writeheader()
+        w.writerows(sweep)
+    written.append(out / "sweep.csv")
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.8), constrained_layout=True)
+    summary = []
+    for p, mk in (("ch4-probabilistic", "o-"), ("ch4-arbitrary-plus", "s--")):
+        rows = [r for r in sweep if r["protocol"] == p]
+        xs, acts, times, succ = [], [], [], []
+        for a in sweep_probabilities:
+            sel = [r for r in rows if r["activation_probability"] == a]
+            xs.append(1.0 - a)
+            acts.append(float(np.mean([r["protocol_activations"] for r in sel])))
+            times.append(
+                float(np.mean([r["t_converged"] if r["converged"] else r["sim_time"] for r in sel]))
+            )
+            succ.append(sum(r["converged"] for r in sel))
+            summary.append((p, 1.0 - a, a, succ[-1], len(sel), acts[-1], times[-1]))
+        axes[0].plot(xs, acts, mk, label=p)
+        axes[1].plot(xs, times, mk, label=p)
+    axes[0].set_ylabel("protocol activations (mean)")
+    axes[1].set_ylabel(f"time to formation (s; {sweep_t_max:g} = not reached)")
+    for ax in axes:
+        ax.set_xlabel("thesis p (= 1 - activation probability)")
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.suptitle("Figure 4.7 analogue: six robots")
+    written.append(_save(fig, out / "fig_4_7_sweep.png"))
+    md = [
+        f"# Figure 4.7 sweep: six robots, {sweep_seeds} seeds per value, t_max {sweep_t_max:g} s",
+        "",
+        "| variant | thesis p | activation probability | converged | mean activations | "
+        "mean time (s) |",
+        "|---|---|---|---|---|---|",
+    ]
+    md += [
+        f"| {p} | {tp:.2f} | {a:.2f} | {s}/{n} | {ac:.0f} | {t:.1f} |"
+        for p, tp, a, s, n, ac, t in summary
+    ]
+    md += [
+        "",
+        "Thesis: a U-shaped time curve over p, and 'when the probability is smaller than",
+        "0.7, the robot team is always trapped in some infinite loop'.",
+    ]
+    (out / "sweep.md").write_text("\n".join(md) + "\n")
+    written.append(out / "sweep.md")
+    return written

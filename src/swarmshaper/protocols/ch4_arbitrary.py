@@ -1,0 +1,563 @@
+"""Protocols 4.3.1 and 4.4.1: arbitrary formations with no communication (Chapter 4).
+
+A robot senses displacements to its neighbours (with track labels, no IDs,
+no messages), forms its exclusive mutual neighbour groups (4.2), maps each
+group onto a compact group of the formation (4.6), takes its own point by the
+vote (4.15), and steers by (4.8) along the control edges of the minimal local
+topology (Definition 4.3.1).
+
+Registered protocols
+--------------------
+``ch4-arbitrary``
+    Protocol 4.3.1, active at every step.
+``ch4-probabilistic``
+    Protocol 4.4.1: each robot runs Protocol 4.3.1 at a step with probability
+    ``activation_probability`` (the thesis's p is read as the probability of
+    *not* running, so ``activation_probability = 1 - p``; docs/ch4.md).
+``ch4-arbitrary-plus``
+    Our improvement (see :class:`ArbitraryPlusProtocol`).
+
+Reading of (4.13)-(4.15) (the faithful search)
+----------------------------------------------
+Groups are processed largest first.  For a group of size s the candidates are
+every compact group P of U^s D with every assignment of the members to P
+(all permutations for s <= ``EXACT_GROUP_SIZE``; beyond, the assignment that
+minimises the centred residual, improved by pairwise swaps on J).  A
+candidate is scored first by its agreement with the groups already decided
+(the number of shared robots it maps to the same points: V of (4.11) in its
+M-form), then by J (4.12); candidates that keep the decision compact
+(Definition 4.3.2) are preferred.  The own point is the point most groups
+give the robot (4.15), ties to the largest group.  Per activation the cost is
+bounded by the neighbourhood: ``sum over groups of |U^s D| * min(s!, s^3)``
+with s at most the neighbourhood size.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from swarmshaper.engine.localview import LocalView, ViewBatch
+from swarmshaper.errors import InputError
+from swarmshaper.protocols.base import PROTOCOLS, Decision, Protocol
+from swarmshaper.protocols.ch2_initialisation import initial_mapping
+from swarmshaper.protocols.ch4_groups import (
+    divide_formation,
+    local_points,
+    mutual_neighbour_groups,
+    own_control_partners,
+)
+from swarmshaper.protocols.ch4_mapping import is_compact_decision
+from swarmshaper.protocols.controllers import sum_rows
+
+__all__ = [
+    "ArbitraryProtocol",
+    "ProbabilisticProtocol",
+    "ArbitraryPlusProtocol",
+    "Ch4Memory",
+    "EXACT_GROUP_SIZE",
+    "unit_edge_control",
+]
+
+#: groups up to this size are searched over every assignment
+EXACT_GROUP_SIZE = 6
+_EPS = 1e-9
+
+
+@dataclass
+class Ch4Memory:
+    """What a Chapter 4 robot remembers between activations.
+
+    Attributes
+    ----------
+    own
+        Its own point (4.15).
+    labels
+        ``(q,)`` track labels of the neighbours at the ends of its control edges.
+    desired
+        ``(q, 2)`` desired displacement ``d(x_j) - d(x_i)`` of each edge.
+    activations, valid
+        Protocol runs, and runs that changed the decision.
+    tabu, escapes
+        ``ch4-arbitrary-plus`` only: own points barred until an activation
+        count, and how often the robot escaped a false equilibrium.
+    """
+
+    own: int = -1
+    labels: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    desired: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    activations: int = 0
+    valid: int = 0
+    tabu: dict[int, int] = field(default_factory=dict)
+    escapes: int = 0
+    bad: int = 0
+    best_rms: float = np.inf
+
+
+def unit_edge_control(observer: np.ndarray, phi: np.ndarray, n: int) -> tuple[np.ndarray, float]:
+    """(4.8) ``u_i = sum phi / |phi|`` over robot i's edges, zero-length edges guarded.
+
+    Returns
+    -------
+    u, norm_sum
+        ``(n, 2)`` commands and the norm sum of the edge errors (Figure 4.6).
+    """
+    norm = np.sqrt(np.einsum("ij,ij->i", phi, phi))
+    live = norm > _EPS
+    unit = np.zeros_like(phi)
+    unit[live] = phi[live] / norm[live, None]
+    return sum_rows(observer, unit, n), float(norm.sum())
+
+
+def _perms(s: int) -> np.ndarray:
+    return np.array(list(itertools.permutations(range(s))), dtype=np.intp).reshape(-1, s)
+
+
+def _j_scores(x: np.ndarray, dsets: np.ndarray) -> np.ndarray:
+    """(4.12) J for many candidate point arrays ``dsets`` ``(c, s, 2)`` against ``x`` ``(s, 2)``."""
+    dx = x[:, None, :] - x[None, :, :]
+    nx = np.linalg.norm(dx, axis=-1)
+    ux = np.where(nx[..., None] > 0, dx / np.maximum(nx, 1e-300)[..., None], 0.0)
+    dd = dsets[:, :, None, :] - dsets[:, None, :, :]
+    nd = np.linalg.norm(dd, axis=-1)
+    ud = np.where(nd[..., None] > 0, dd / np.maximum(nd, 1e-300)[..., None], 0.0)
+    return np.einsum("abk,cabk->c", ux, ud)
+
+
+class _Ch4Base(Protocol):
+    """Shared machinery: division U D, memory, vectorised (4.8)."""
+
+    uses_comms = False
+    fixed_size_formation = True
+
+    def __init__(self, formation: np.ndarray, options) -> None:
+        super().__init__(formation, options)
+        self.R = float(options.sensing_range)
+        self.division = divide_formation(self.D)
+        self._perm_cache: dict[int, np.ndarray] = {}
+        self.edge_norm_sum = 0.0
+        self._stack: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    # -- decisions ---------------------------------------------------------------
+    def map_neighbourhood(self, view: LocalView) -> tuple[int, list[tuple[np.ndarray, np.ndarray]]]:
+        """``own point, [(group members, their points), ...]`` for one robot."""
+        raise NotImplementedError
+
+    def initialise(self, view: LocalView) -> int:
+        own, _ = self.map_neighbourhood(view)
+        return own
+
+    def init_memory(self, view: LocalView) -> Ch4Memory:
+        mem = Ch4Memory()
+        self.decide(view, mem)
+        mem.activations = mem.valid = 0
+        return mem
+
+    def decide(self, view: LocalView, memory: Ch4Memory) -> Decision:
+        own, mapped = self.map_neighbourhood(view)
+        groups = [g for g, _ in mapped]
+        partners = own_control_partners(view.displacements, groups) if groups else []
+        labels, desired = [], []
+        for (g, pts), prt in zip(mapped, partners, strict=True):
+            where = {int(m): int(p) for m, p in zip(g, pts, strict=True)}
+            for j in prt:
+                labels.append(int(view.neighbour_ids[j - 1]))
+                desired.append(self.D[where[int(j)]] - self.D[where[0]])
+        lab = np.asarray(labels, dtype=np.int64)
+        des = np.asarray(desired, dtype=float).reshape(-1, 2)
+        changed = (
+            own != memory.own
+            or lab.shape != memory.labels.shape
+            or not np.array_equal(lab, memory.labels)
+            or not np.allclose(des, memory.desired)
+        )
+        memory.activations += 1
+        if changed:
+            memory.valid += 1
+            memory.labels, memory.desired = lab, des
+            self._stack = None
+        old = memory.own
+        memory.own = own
+        if own != old:
+            return Decision(own, "remap")
+        return Decision(None, "valid" if changed else "none")
+
+    # -- control -----------------------------------------------------------------
+    def control(self, batch: ViewBatch, memories: list[Any]) -> np.ndarray:
+        n = batch.n
+        if self._stack is None:
+            obs = (
+                np.concatenate(
+                    [np.full(m.labels.size, i, dtype=np.int64) for i, m in enumerate(memories)]
+                )
+                if n
+                else np.empty(0, dtype=np.int64)
+            )
+            lab = np.concatenate([m.labels for m in memories]) if n else obs
+            des = np.concatenate([m.desired for m in memories]) if n else np.empty((0, 2))
+            self._stack = (obs, lab, des)
+        obs, lab, des = self._stack
+        if obs.size == 0:
+            self.edge_norm_sum = 0.0
+            return np.zeros((n, 2))
+        # match each remembered edge to this step's sensing row by (robot, track label)
+        big = np.int64(1) << 40
+        row_keys = batch.observer.astype(np.int64) * big + batch.neighbour_ids
+        order = np.argsort(row_keys, kind="stable")
+        sk = row_keys[order]
+        ek = obs * big + lab
+        pos = np.minimum(np.searchsorted(sk, ek), sk.size - 1)
+        hit = sk[pos] == ek if sk.size else np.zeros(ek.size, dtype=bool)
+        rows = order[pos[hit]]
+        phi = batch.displacements[rows] - des[hit]  # (x_j - x_i) - (d_j - d_i)
+        u, self.edge_norm_sum = unit_edge_control(obs[hit], phi, n)
+        return u
+
+    def own_points_of(self, memories: list[Ch4Memory]) -> np.ndarray:
+        return np.array([m.own for m in memories], dtype=np.int64)
+
+    def _perms_of(self, s: int) -> np.ndarray:
+        if s not in self._perm_cache:
+            self._perm_cache[s] = _perms(s)
+        return self._perm_cache[s]
+
+
+@PROTOCOLS.register("ch4-arbitrary")
+class ArbitraryProtocol(_Ch4Base):
+    """Protocol 4.3.1 as written (our reading in the module docstring), always active."""
+
+    name = "ch4-arbitrary"
+
+    def triggered(self, batch: ViewBatch, rng: np.random.Generator) -> np.ndarray:
+        return np.ones(batch.n, dtype=bool)
+
+    def _group_candidates(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every (point array, J) candidate for one group at local points ``x`` (s, 2)."""
+        s = x.shape[0]
+        sets = self.division.get(s, [])
+        if not sets:
+            return np.empty((0, s), dtype=np.intp), np.empty(0)
+        sets_arr = np.asarray(sets, dtype=np.intp)
+        if s <= EXACT_GROUP_SIZE:
+            perms = self._perms_of(s)
+            cand = sets_arr[:, perms].reshape(-1, s)
+        else:
+            cand = np.array([self._assign(x, np.asarray(p)) for p in sets], dtype=np.intp)
+        return cand, _j_scores(x, self.D[cand])
+
+    def _assign(self, x: np.ndarray, pset: np.ndarray) -> np.ndarray:
+        """Centred-residual assignment then pairwise swaps on J (large groups)."""
+        xc = x - x.mean(axis=0)
+        dc = self.D[pset] - self.D[pset].mean(axis=0)
+        cost = ((xc[:, None, :] - dc[None, :, :]) ** 2).sum(-1)
+        _, cols = linear_sum_assignment(cost)
+        best = pset[cols]
+        score = _j_scores(x, self.D[best][None])[0]
+        improved = True
+        while improved:
+            improved = False
+            for a in range(len(best)):
+                for b in range(a + 1, len(best)):
+                    trial = best.copy()
+                    trial[a], trial[b] = trial[b], trial[a]
+                    sc = _j_scores(x, self.D[trial][None])[0]
+                    if sc > score + 1e-12:
+                        best, score, improved = trial, sc, True
+        return best
+
+    def map_neighbourhood(self, view: LocalView):
+        x_all = local_points(view.displacements)
+        groups = mutual_neighbour_groups(view.displacements, self.R)
+        decided: list[tuple[np.ndarray, np.ndarray]] = []
+        for g in groups:
+            cand, j = self._group_candidates(x_all[g])
+            if cand.shape[0] == 0:
+                continue
+            # (4.11) agreement with the groups already decided: shared robots on the same point
+            agree = np.zeros(cand.shape[0])
+            for g2, p2 in decided:
+                common, ia, ib = np.intersect1d(g, g2, return_indices=True)
+                if common.size:
+                    agree += (cand[:, ia] == p2[ib][None, :]).sum(axis=1)
+            order = np.lexsort((-j, -agree))
+            chosen = None
+            for c in order[: min(len(order), 64)]:
+                trial = [*decided, (g, cand[c])]
+                if is_compact_decision(self.D, [t[0] for t in trial], [t[1] for t in trial]):
+                    chosen = cand[c]
+                    break
+            decided.append((g, cand[order[0]] if chosen is None else chosen))
+        if not decided:
+            return 0, []
+        votes = Counter(int(p[np.flatnonzero(g == 0)[0]]) for g, p in decided)  # (4.15)
+        top = max(votes.values())
+        first = next(
+            int(p[np.flatnonzero(g == 0)[0]])
+            for g, p in decided
+            if votes[int(p[np.flatnonzero(g == 0)[0]])] == top
+        )
+        return first, decided
+
+
+@PROTOCOLS.register("ch4-probabilistic")
+class ProbabilisticProtocol(ArbitraryProtocol):
+    """Protocol 4.4.1: Protocol 4.3.1 run at each step with ``activation_probability``."""
+
+    name = "ch4-probabilistic"
+
+    def __init__(self, formation: np.ndarray, options) -> None:
+        super().__init__(formation, options)
+        p = options.extra.get("activation_probability")
+        if p is None or not (0.0 < float(p) <= 1.0):
+            raise InputError("activation_probability", "ch4-probabilistic needs a value in (0, 1]")
+        self.p = float(p)
+
+    def triggered(self, batch: ViewBatch, rng: np.random.Generator) -> np.ndarray:
+        return rng.random(batch.n) < self.p
+
+
+def centred_fit(
+    x: np.ndarray,
+    D: np.ndarray,
+    R: float,
+    tree,
+    *,
+    iterations: int = 4,
+    allowed: np.ndarray | None = None,
+) -> tuple[np.ndarray, float]:
+    """Map local points ``x`` ``(g, 2)`` (robot first) to distinct points of D.
+
+    Minimises the translation-only residual ``sum_j |x_j - d_pi(j) - t|^2`` over
+    injective maps pi and translations t (the residue energy of (3.17) on a
+    whole neighbourhood): start from the exact anchored optimum of (2.9) (the
+    robot on its own point), then alternate the best translation (the mean
+    residual) with an LSA over all points, while the residual falls.
+
+    ``allowed`` (``(m,)`` bool) restricts the robot's own point.
+
+    Returns
+    -------
+    points, residual
+        ``(g,)`` point of each member and the residual.
+    """
+    own, neigh, _ = initial_mapping(x[1:], D, R, tree, allowed=allowed)
+    pi = np.concatenate([[own], neigh]).astype(np.intp)
+    best = float(((x - D[pi] - (x - D[pi]).mean(axis=0)) ** 2).sum())
+    for _ in range(iterations):
+        t = (x - D[pi]).mean(axis=0)
+        cost = ((x[:, None, :] - t - D[None, :, :]) ** 2).sum(-1)
+        if allowed is not None:
+            cost[0, ~allowed] = 1e18
+        _, cols = linear_sum_assignment(cost)
+        res = x - D[cols]
+        val = float(((res - res.mean(axis=0)) ** 2).sum())
+        if val >= best - 1e-12:
+            break
+        pi, best = cols.astype(np.intp), val
+    return pi, best
+
+
+def window_fit(
+    x: np.ndarray,
+    D: np.ndarray,
+    R: float,
+    *,
+    window: float = 0.9,
+    hole_cost: float | None = None,
+    iterations: int = 4,
+    allowed: np.ndarray | None = None,
+) -> tuple[np.ndarray, float]:
+    """Two-sided fit of a robot's view to the formation (``plus_fit = "window"``).
+
+    Like :func:`centred_fit`, but a formation point that the fit places well
+    inside the robot's sensing disc (within ``window * R``) with no robot
+    assigned to it costs ``hole_cost`` (default ``(R / 2)^2``): the robot sees
+    that nobody is there.  The emptiness of the view then disambiguates fits
+    that match the robots but not the gaps.  Solved as one rectangular LSA
+    (points to robots or to "empty" slots) per start, one start per own
+    point, then alternating with the translation.
+
+    Returns
+    -------
+    points, cost
+    """
+    g, m = x.shape[0], D.shape[0]
+    hole = (R / 2.0) ** 2 if hole_cost is None else hole_cost
+    best_pi, best = None, np.inf
+    owns = np.arange(m) if allowed is None else np.flatnonzero(allowed)
+    for c in owns:
+        t = -D[c]
+        pi = None
+        val = np.inf
+        for _ in range(iterations):
+            rel = D + t  # formation points in the robot's local frame
+            inside = np.einsum("ij,ij->i", rel, rel) <= (window * R) ** 2
+            cost_r = ((x[None, :, :] - rel[:, None, :]) ** 2).sum(-1)  # (m, g)
+            if allowed is not None:
+                cost_r[~allowed, 0] = 1e18
+            empty = np.where(inside, hole, 0.0)[:, None] * np.ones((1, m))
+            cost = np.hstack([cost_r, empty])  # point -> robot j, or -> an empty slot
+            rows, cols = linear_sum_assignment(cost)
+            tot = float(cost[rows, cols].sum())
+            assign = np.full(g, -1, dtype=np.intp)
+            sel = cols < g
+            assign[cols[sel]] = rows[sel]
+            if tot >= val - 1e-12 or (assign < 0).any():
+                break
+            pi, val = assign, tot
+            t = (x - D[pi]).mean(axis=0)
+        if pi is not None and val < best:
+            best_pi, best = pi, val
+    if best_pi is None:
+        tree = None
+        from scipy.spatial import cKDTree
+
+        tree = cKDTree(D)
+        return centred_fit(x, D, R, tree, allowed=allowed)
+    return best_pi, best
+
+
+@PROTOCOLS.register("ch4-arbitrary-plus")
+class ArbitraryPlusProtocol(_Ch4Base):
+    """Improved Chapter 4 protocol (ours), still with no communication.
+
+    Instead of mapping every group on its own and scoring directions (J), the
+    robot maps its whole neighbourhood at once by the translation-only
+    residual (:func:`centred_fit`).  One mapping serves every group, so a
+    robot's groups never disagree, and the residual compares positions, not
+    only directions.  Control: with ``plus_control = "mean"`` (default) the
+    robot moves toward where the fitted formation puts it,
+    ``u_i = mean_j ((x_j - x_i) - (d_j - d_i))`` over its whole mapped
+    neighbourhood (itself included); ``"unit"`` keeps (4.8) over the minimal
+    local topology.  Protocol 4.4.1's random activation is kept
+    (``activation_probability``, default 1); it also breaks the symmetry of
+    two robots that would otherwise swap points in lockstep.
+    """
+
+    name = "ch4-arbitrary-plus"
+
+    def __init__(self, formation: np.ndarray, options) -> None:
+        super().__init__(formation, options)
+        from scipy.spatial import cKDTree
+
+        self._tree = cKDTree(self.D)
+        p = options.extra.get("activation_probability", 1.0)
+        if not (0.0 < float(p) <= 1.0):
+            raise InputError("activation_probability", "must be in (0, 1]")
+        self.p = float(p)
+        self.plus_control = options.extra.get("plus_control", "mean")
+        self.plus_fit = options.extra.get("plus_fit", "centred")
+        self.stuck_rms = float(options.extra.get("stuck_rms", 1.0))
+        self.stuck_speed = float(options.extra.get("stuck_speed", 0.05))
+        self.tabu_len = int(options.extra.get("tabu_activations", 300))
+        self.patience = int(options.extra.get("patience_activations", 200))
+        self.hysteresis = float(options.extra.get("hysteresis", 0.1))
+
+    def triggered(self, batch: ViewBatch, rng: np.random.Generator) -> np.ndarray:
+        if self.p >= 1.0:
+            return np.ones(batch.n, dtype=bool)
+        return rng.random(batch.n) < self.p
+
+    def map_neighbourhood(self, view: LocalView):
+        x = local_points(view.displacements)
+        if self.plus_fit == "anchored":
+            own, neigh, _ = initial_mapping(view.displacements, self.D, self.R, self._tree)
+            pi = np.concatenate([[own], neigh]).astype(np.intp)
+        else:
+            pi, _ = centred_fit(x, self.D, self.R, self._tree)
+        if self.plus_control == "mean":
+            everyone = np.arange(x.shape[0], dtype=np.intp)
+            return int(pi[0]), [(everyone, pi)]
+        groups = mutual_neighbour_groups(view.displacements, self.R)
+        return int(pi[0]), [(g, pi[g]) for g in groups]
+
+    def _fit(self, x: np.ndarray, memory: Ch4Memory) -> tuple[np.ndarray, float]:
+        allowed = None
+        if memory.tabu:
+            allowed = np.ones(self.D.shape[0], dtype=bool)
+            allowed[list(memory.tabu)] = False
+            if not allowed.any():
+                memory.tabu.clear()
+                allowed = None
+        if self.plus_fit == "window":
+            return window_fit(x, self.D, self.R, allowed=allowed)
+        return centred_fit(x, self.D, self.R, self._tree, allowed=allowed)
+
+    def decide(self, view: LocalView, memory: Ch4Memory) -> Decision:
+        if self.plus_control != "mean":
+            return super().decide(view, memory)
+        x = local_points(view.displacements)
+        now = memory.activations
+        memory.tabu = {p: t for p, t in memory.tabu.items() if t > now}
+        pi, res = self._fit(x, memory)
+        # a false equilibrium: at rest, yet the fitted neighbourhood does not fit
+        rms = float(np.sqrt(res / x.shape[0]))
+        u = (x - (self.D[pi] - self.D[pi[0]])).mean(axis=0)
+        # progress: the fit's residual keeps falling while the team converges
+        if int(pi[0]) != memory.own or rms < 0.99 * memory.best_rms:
+            memory.best_rms = rms
+            memory.bad = 0
+        else:
+            memory.bad += 1
+        # at rest with a bad fit, or a bad fit kept for `patience` activations
+        resting = float(np.hypot(*u)) < self.stuck_speed
+        if rms > self.stuck_rms and (resting or memory.bad >= self.patience):
+            memory.tabu[int(pi[0])] = now + self.tabu_len
+            memory.escapes += 1
+            memory.bad = 0
+            memory.best_rms = np.inf
+            pi, res = self._fit(x, memory)
+        # hysteresis: keep the current mapping unless the new one fits clearly better
+        if self.hysteresis > 0 and memory.labels.size and memory.own >= 0:
+            have = {int(lb): k for k, lb in enumerate(memory.labels)}
+            rows = [have.get(int(lb), -1) for lb in view.neighbour_ids]
+            if all(r >= 0 for r in rows) and len(rows) == memory.labels.size:
+                xs = np.vstack([[0.0, 0.0], memory.desired[rows]])  # current desired
+                r_cur = x - xs
+                cur = float(((r_cur - r_cur.mean(axis=0)) ** 2).sum())
+                if res > (1.0 - self.hysteresis) * cur and memory.own not in memory.tabu:
+                    memory.activations += 1
+                    return Decision(None, "none")
+        own = int(pi[0])
+        lab = view.neighbour_ids.astype(np.int64)
+        des = self.D[pi[1:]] - self.D[pi[0]]
+        changed = (
+            own != memory.own
+            or not np.array_equal(lab, memory.labels)
+            or (des.shape != memory.desired.shape or not np.allclose(des, memory.desired))
+        )
+        memory.activations += 1
+        if changed:
+            memory.valid += 1
+            memory.labels, memory.desired = lab, des
+            self._stack = None
+        old, memory.own = memory.own, own
+        if own != old:
+            return Decision(own, "remap")
+        return Decision(None, "valid" if changed else "none")
+
+    def control(self, batch: ViewBatch, memories: list[Any]) -> np.ndarray:
+        if self.plus_control != "mean":
+            return super().control(batch, memories)
+        u = super().control(batch, memories)  # sets the cache and the norm sum
+        obs, lab, des = self._stack
+        big = np.int64(1) << 40
+        row_keys = batch.observer.astype(np.int64) * big + batch.neighbour_ids
+        order = np.argsort(row_keys, kind="stable")
+        sk = row_keys[order]
+        ek = obs * big + lab
+        if sk.size == 0 or ek.size == 0:
+            return np.zeros((batch.n, 2))
+        pos = np.minimum(np.searchsorted(sk, ek), sk.size - 1)
+        hit = sk[pos] == ek
+        rows = order[pos[hit]]
+        phi = batch.displacements[rows] - des[hit]
+        total = sum_rows(obs[hit], phi, batch.n)
+        count = np.bincount(obs[hit], minlength=batch.n) + 1.0
+        del u
+        return total / count[:, None]
