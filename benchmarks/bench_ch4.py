@@ -1,0 +1,135 @@
+"""Benchmark the Chapter 4 protocols: wall time per simulated second, time per activation,
+activations per robot, and the cost of a step in which no protocol runs.
+
+For each protocol and n: a random formation of n points (spacing 10 m,
+connected under R = 35 m), a random connected start with mean sensing degree
+about 12, dt = 0.01 s, 2 simulated seconds.  Each case runs in a fresh
+process.  Time per activation is the wall time spent in the protocol's
+decision call divided by the number of calls.  "quiet" cases start every
+robot on its formation point and use an activation probability of 1e-12, so
+after t0 only sensing, tracking, the controller (4.8) / mean control, the
+monitor and the dynamics run.
+
+Usage::
+
+    python benchmarks/bench_ch4.py                 # prints a Markdown table
+    python benchmarks/bench_ch4.py --sizes 8 50
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+CASES = (
+    ("ch4-probabilistic", 0.06),
+    ("ch4-arbitrary-plus", 0.06),
+    ("ch4-arbitrary", None),
+)
+#: the always-active faithful protocol is only run up to this size
+ALWAYS_MAX_N = 200
+
+
+def _case(protocol: str, act: float | None, n: int, quiet: bool, t_sim: float) -> dict:
+    from swarmshaper import formations as fm
+    from swarmshaper.engine.comms import CommsParams
+    from swarmshaper.engine.sensing import SensingParams
+    from swarmshaper.engine.simulation import EngineParams, simulate
+    from swarmshaper.engine.stop import StopParams
+    from swarmshaper.protocols import PROTOCOLS, ProtocolOptions
+
+    R = 35.0
+    rng = np.random.default_rng(0)
+    D = fm.random_formation(n, spacing=10.0, connect_range=R, rng=rng)
+    if quiet:
+        start = D + rng.normal(0.0, 0.01, D.shape) + 50.0
+        act = 1e-12
+    else:
+        region = math.sqrt(n * math.pi * R * R / 12.0)
+        start = fm.random_connected_points(n, region=region, connect_range=R, rng=rng)
+    extra = {} if act is None else {"activation_probability": act}
+    prot = PROTOCOLS.get(protocol)(D, ProtocolOptions(R, R, extra=extra))
+    spent = [0.0, 0]
+    decide = prot.decide
+
+    def timed(view, memory):
+        t = time.perf_counter()
+        out = decide(view, memory)
+        spent[0] += time.perf_counter() - t
+        spent[1] += 1
+        return out
+
+    prot.decide = timed  # type: ignore[method-assign]
+    marks: list[tuple[float, float]] = []
+    t0 = time.perf_counter()
+    simulate(
+        start,
+        prot,
+        sensing=SensingParams(R),
+        comms=CommsParams(),
+        engine=EngineParams(dt=0.01, record_every=10),
+        stop=StopParams(rule="t-max", t_max=t_sim),
+        rng=np.random.default_rng(1),
+        progress=lambda t: marks.append((t, time.perf_counter())),
+    )
+    wall = time.perf_counter() - t0
+    (ta, wa), (tb, wb) = marks[0], marks[-1]
+    steps = (tb - ta) / 0.01
+    return {
+        "protocol": protocol,
+        "activation": act,
+        "n": n,
+        "quiet": quiet,
+        "wall_s": wall,
+        "wall_per_sim_s": (wb - wa) / (tb - ta),
+        "us_per_robot_step": 1e6 * (wb - wa) / steps / n,
+        "activations_per_robot": spent[1] / n,
+        "ms_per_activation": 1e3 * spent[0] / max(1, spent[1]),
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[8, 50, 200, 1000])
+    ap.add_argument("--t-sim", type=float, default=2.0)
+    ap.add_argument("--one", nargs=4, metavar=("PROTOCOL", "ACT", "N", "QUIET"))
+    a = ap.parse_args()
+    if a.one:
+        act = None if a.one[1] == "none" else float(a.one[1])
+        print(json.dumps(_case(a.one[0], act, int(a.one[2]), a.one[3] == "1", a.t_sim)))
+        return
+    rows = []
+    jobs = [(p, act, n, False) for p, act in CASES for n in a.sizes
+            if act is not None or n <= ALWAYS_MAX_N]
+    jobs += [(p, act, n, True) for p, act in CASES[:2] for n in a.sizes]
+    for p, act, n, quiet in jobs:
+        cmd = [sys.executable, __file__, "--one", p, "none" if act is None else str(act),
+               str(n), "1" if quiet else "0", "--t-sim", str(a.t_sim)]
+        res = subprocess.run(cmd, capture_output=True, text=True, check=True)
+        rows.append(json.loads(res.stdout))
+        print(json.dumps(rows[-1]), file=sys.stderr)
+    print(f"Machine: {platform.machine()}, Python {platform.python_version()}, numpy "
+          f"{np.__version__}; {a.t_sim} simulated s per case, dt = 0.01 s, R = 35 m\n")
+    print("| protocol | activation probability | n | start | wall per sim-s (s) | "
+          "us per robot-step | activations per robot | ms per activation | peak RSS (MB) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        act = "always" if r["activation"] is None else f"{r['activation']:g}"
+        print(f"| {r['protocol']} | {act} | {r['n']} | "
+              f"{'on formation (quiet)' if r['quiet'] else 'random'} | "
+              f"{r['wall_per_sim_s']:.3f} | {r['us_per_robot_step']:.1f} | "
+              f"{r['activations_per_robot']:.1f} | {r['ms_per_activation']:.2f} | "
+              f"{r['peak_rss_mb']:.0f} |")
+
+
+if __name__ == "__main__":
+    main()
