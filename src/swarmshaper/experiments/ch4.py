@@ -33,7 +33,15 @@ import numpy as np
 from swarmshaper.runner import run
 from swarmshaper.scenario import Scenario, scenario_from_dict
 
-__all__ = ["reproduce", "thesis_scenario", "THESIS", "VARIANTS", "mapping_evidence"]
+__all__ = [
+    "reproduce",
+    "random_study",
+    "random_scenario",
+    "thesis_scenario",
+    "THESIS",
+    "VARIANTS",
+    "mapping_evidence",
+]
 
 THESIS: dict[str, Any] = json.loads(
     resources.files("swarmshaper.experiments").joinpath("thesis_ch4.json").read_text()
@@ -310,3 +318,104 @@ def reproduce(
     (out / "sweep.md").write_text("\n".join(md) + "\n")
     written.append(out / "sweep.md")
     return written
+
+
+def random_scenario(n: int, protocol: str, seed: int, *, t_max: float = 60.0) -> Scenario:
+    """n robots, a random formation (spacing 10 m, connected under R = 35 m) and a
+    random connected start (mean sensing degree about 8), both drawn from ``seed``."""
+    import math
+
+    R = THESIS["sensing_range"]
+    data: dict[str, Any] = {
+        "name": f"random-ch4-{n}",
+        "protocol": protocol,
+        "seed": seed,
+        "sensing": {"range": R},
+        "formation": {"shape": "random", "n": n, "spacing": 10.0},
+        "robots": {"count": n, "region": math.sqrt(n * math.pi * R * R / 8.0)},
+        "stop": {"t_max": t_max, "tolerance": 0.1},
+    }
+    if protocol == "ch4-probabilistic":
+        data["activation_probability"] = 1.0 - THESIS_P
+    return scenario_from_dict(data)
+
+
+def _one_random(args: tuple[int, str, int, float]) -> dict[str, Any]:
+    n, protocol, seed, t_max = args
+    m = run(random_scenario(n, protocol, seed, t_max=t_max)).metrics
+    return {"n": n, "protocol": protocol, "seed": seed} | {
+        k: m[k]
+        for k in (
+            "converged",
+            "outcome",
+            "t_converged",
+            "path_ratio",
+            "formation_error",
+            "protocol_activations",
+            "wall_time_s",
+        )
+    }
+
+
+def random_study(
+    out_dir: str | Path,
+    *,
+    sizes: tuple[int, ...] = (8, 20, 50),
+    runs: int = 20,
+    protocols: tuple[str, ...] = VARIANTS,
+    t_max: float = 60.0,
+    root_seed: int = 0,
+    progress: bool = False,
+    workers: int | None = None,
+) -> list[Path]:
+    """Random arbitrary formations of several sizes: success, path ratio, time.
+
+    Seeds come from ``SeedSequence(root_seed).spawn(runs)``; run k of every
+    variant and size uses the same seed.
+    """
+    from swarmshaper.experiments.ch2 import run_seeds
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = run_seeds(root_seed, runs)
+    jobs = [(n, p, s, t_max) for n in sizes for p in protocols for s in seeds]
+    workers = workers or min(4, os.cpu_count() or 1)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), unit="run", leave=False)
+    rows = []
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        for r in pool.map(_one_random, jobs):
+            rows.append(r)
+            if bar is not None:
+                bar.update()
+    if bar is not None:
+        bar.close()
+    with open(out / "random.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    md = [
+        f"# Random arbitrary formations: {runs} seeds per size and variant, t_max {t_max:g} s",
+        "",
+        "| n | variant | converged | outcomes | path ratio median | t_conv median (s) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for n in sizes:
+        for p in protocols:
+            sel = [r for r in rows if r["n"] == n and r["protocol"] == p]
+            ok = [r for r in sel if r["converged"]]
+            oc: dict[str, int] = {}
+            for r in sel:
+                oc[r["outcome"]] = oc.get(r["outcome"], 0) + 1
+            pr = np.median([r["path_ratio"] for r in ok]) if ok else None
+            tc = np.median([r["t_converged"] for r in ok]) if ok else None
+            md.append(
+                f"| {n} | {p} | {len(ok)}/{len(sel)} | "
+                f"{', '.join(f'{k}: {v}' for k, v in sorted(oc.items()))} | "
+                f"{'-' if pr is None else f'{pr:.2f}'} | {'-' if tc is None else f'{tc:.1f}'} |"
+            )
+    (out / "random.md").write_text("\n".join(md) + "\n")
+    return [out / "random.csv", out / "random.md"]

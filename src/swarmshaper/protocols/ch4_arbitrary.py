@@ -83,9 +83,9 @@ class Ch4Memory:
         ``(q, 2)`` desired displacement ``d(x_j) - d(x_i)`` of each edge.
     activations, valid
         Protocol runs, and runs that changed the decision.
-    tabu, escapes
-        ``ch4-arbitrary-plus`` only: own points barred until an activation
-        count, and how often the robot escaped a false equilibrium.
+    points, locked
+        ``ch4-arbitrary-plus`` only: the points of the tracked neighbours
+        (aligned with ``labels``), and whether the robot has fitted the team.
     """
 
     own: int = -1
@@ -93,10 +93,9 @@ class Ch4Memory:
     desired: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
     activations: int = 0
     valid: int = 0
-    tabu: dict[int, int] = field(default_factory=dict)
-    escapes: int = 0
-    bad: int = 0
-    best_rms: float = np.inf
+    points: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    locked: bool = False
+    lock_age: int = 0
 
 
 def unit_edge_control(observer: np.ndarray, phi: np.ndarray, n: int) -> tuple[np.ndarray, float]:
@@ -362,81 +361,31 @@ def centred_fit(
     return pi, best
 
 
-def window_fit(
-    x: np.ndarray,
-    D: np.ndarray,
-    R: float,
-    *,
-    window: float = 0.9,
-    hole_cost: float | None = None,
-    iterations: int = 4,
-    allowed: np.ndarray | None = None,
-) -> tuple[np.ndarray, float]:
-    """Two-sided fit of a robot's view to the formation (``plus_fit = "window"``).
-
-    Like :func:`centred_fit`, but a formation point that the fit places well
-    inside the robot's sensing disc (within ``window * R``) with no robot
-    assigned to it costs ``hole_cost`` (default ``(R / 2)^2``): the robot sees
-    that nobody is there.  The emptiness of the view then disambiguates fits
-    that match the robots but not the gaps.  Solved as one rectangular LSA
-    (points to robots or to "empty" slots) per start, one start per own
-    point, then alternating with the translation.
-
-    Returns
-    -------
-    points, cost
-    """
-    g, m = x.shape[0], D.shape[0]
-    hole = (R / 2.0) ** 2 if hole_cost is None else hole_cost
-    best_pi, best = None, np.inf
-    owns = np.arange(m) if allowed is None else np.flatnonzero(allowed)
-    for c in owns:
-        t = -D[c]
-        pi = None
-        val = np.inf
-        for _ in range(iterations):
-            rel = D + t  # formation points in the robot's local frame
-            inside = np.einsum("ij,ij->i", rel, rel) <= (window * R) ** 2
-            cost_r = ((x[None, :, :] - rel[:, None, :]) ** 2).sum(-1)  # (m, g)
-            if allowed is not None:
-                cost_r[~allowed, 0] = 1e18
-            empty = np.where(inside, hole, 0.0)[:, None] * np.ones((1, m))
-            cost = np.hstack([cost_r, empty])  # point -> robot j, or -> an empty slot
-            rows, cols = linear_sum_assignment(cost)
-            tot = float(cost[rows, cols].sum())
-            assign = np.full(g, -1, dtype=np.intp)
-            sel = cols < g
-            assign[cols[sel]] = rows[sel]
-            if tot >= val - 1e-12 or (assign < 0).any():
-                break
-            pi, val = assign, tot
-            t = (x - D[pi]).mean(axis=0)
-        if pi is not None and val < best:
-            best_pi, best = pi, val
-    if best_pi is None:
-        tree = None
-        from scipy.spatial import cKDTree
-
-        tree = cKDTree(D)
-        return centred_fit(x, D, R, tree, allowed=allowed)
-    return best_pi, best
-
-
 @PROTOCOLS.register("ch4-arbitrary-plus")
 class ArbitraryPlusProtocol(_Ch4Base):
-    """Improved Chapter 4 protocol (ours), still with no communication.
+    """Improved Chapter 4 protocol (ours): gather, fit once, keep the fit.
 
-    Instead of mapping every group on its own and scoring directions (J), the
-    robot maps its whole neighbourhood at once by the translation-only
-    residual (:func:`centred_fit`).  One mapping serves every group, so a
-    robot's groups never disagree, and the residual compares positions, not
-    only directions.  Control: with ``plus_control = "mean"`` (default) the
-    robot moves toward where the fitted formation puts it,
-    ``u_i = mean_j ((x_j - x_i) - (d_j - d_i))`` over its whole mapped
-    neighbourhood (itself included); ``"unit"`` keeps (4.8) over the minimal
-    local topology.  Protocol 4.4.1's random activation is kept
-    (``activation_probability``, default 1); it also breaks the symmetry of
-    two robots that would otherwise swap points in lockstep.
+    Still no communication and only local data.  A robot
+
+    1. **gathers** while it does not see the whole team (it knows the team
+       size: one robot per formation point): ``u_i = mean_j (x_j - x_i)``
+       over its neighbours and itself, the rendezvous law, which contracts a
+       connected team until everybody sees everybody;
+    2. **locks** the first time it sees all N - 1 others: it maps the whole
+       team to D by the translation-only residual (:func:`centred_fit`, the
+       residue energy of (3.17) instead of J).  Every robot that locks at the
+       same moment fits the same relative configuration, so the robots agree
+       without talking;
+    3. **keeps** that mapping for the neighbours it goes on tracking, and
+       steers by ``u_i = mean_j ((x_j - x_i) - (d_j - d_i))`` over them and
+       itself (a neighbour that leaves the range is dropped; one that comes
+       back gets a free point by an LSA at the fitted translation).  With
+       ``hysteresis < 1`` a locked robot also refits and switches when the
+       new fit is better by that fraction.
+
+    Protocol 4.4.1's random activation is kept (``activation_probability``,
+    default 1).  Options (``[protocol_options]`` extra keys, Python only):
+    ``gather`` (default True), ``hysteresis`` (default 1.0: never refit).
     """
 
     name = "ch4-arbitrary-plus"
@@ -450,13 +399,10 @@ class ArbitraryPlusProtocol(_Ch4Base):
         if not (0.0 < float(p) <= 1.0):
             raise InputError("activation_probability", "must be in (0, 1]")
         self.p = float(p)
-        self.plus_control = options.extra.get("plus_control", "mean")
-        self.plus_fit = options.extra.get("plus_fit", "centred")
-        self.stuck_rms = float(options.extra.get("stuck_rms", 1.0))
-        self.stuck_speed = float(options.extra.get("stuck_speed", 0.05))
-        self.tabu_len = int(options.extra.get("tabu_activations", 300))
-        self.patience = int(options.extra.get("patience_activations", 200))
-        self.hysteresis = float(options.extra.get("hysteresis", 0.1))
+        self.gather = bool(options.extra.get("gather", True))
+        self.hysteresis = float(options.extra.get("hysteresis", 1.0))
+        self.lock_radius = float(options.extra.get("lock_radius", 0.5)) * self.R
+        self.dwell = int(options.extra.get("dwell_activations", 200))
 
     def triggered(self, batch: ViewBatch, rng: np.random.Generator) -> np.ndarray:
         if self.p >= 1.0:
@@ -465,76 +411,76 @@ class ArbitraryPlusProtocol(_Ch4Base):
 
     def map_neighbourhood(self, view: LocalView):
         x = local_points(view.displacements)
-        if self.plus_fit == "anchored":
-            own, neigh, _ = initial_mapping(view.displacements, self.D, self.R, self._tree)
-            pi = np.concatenate([[own], neigh]).astype(np.intp)
-        else:
-            pi, _ = centred_fit(x, self.D, self.R, self._tree)
-        if self.plus_control == "mean":
-            everyone = np.arange(x.shape[0], dtype=np.intp)
-            return int(pi[0]), [(everyone, pi)]
-        groups = mutual_neighbour_groups(view.displacements, self.R)
-        return int(pi[0]), [(g, pi[g]) for g in groups]
+        pi, _ = centred_fit(x, self.D, self.R, self._tree)
+        return int(pi[0]), [(np.arange(x.shape[0], dtype=np.intp), pi)]
 
-    def _fit(self, x: np.ndarray, memory: Ch4Memory) -> tuple[np.ndarray, float]:
-        allowed = None
-        if memory.tabu:
-            allowed = np.ones(self.D.shape[0], dtype=bool)
-            allowed[list(memory.tabu)] = False
-            if not allowed.any():
-                memory.tabu.clear()
-                allowed = None
-        if self.plus_fit == "window":
-            return window_fit(x, self.D, self.R, allowed=allowed)
-        return centred_fit(x, self.D, self.R, self._tree, allowed=allowed)
+    def _complete(self, x: np.ndarray, own: int, pts: np.ndarray) -> np.ndarray:
+        """Give unknown members (``pts == -1``) free points at the fitted translation."""
+        unknown = np.flatnonzero(pts < 0)
+        if unknown.size == 0:
+            return pts
+        known = np.flatnonzero(pts >= 0)
+        members = np.concatenate([[own], pts[known]])
+        xs = np.vstack([x[:1], x[1:][known]])
+        t = (xs - self.D[members]).mean(axis=0)
+        free = np.setdiff1d(np.arange(self.D.shape[0]), members)
+        xu = x[1:][unknown]
+        cost = ((xu[:, None, :] - t - self.D[free][None, :, :]) ** 2).sum(-1)
+        rows, cols = linear_sum_assignment(cost)
+        out = pts.copy()
+        out[unknown[rows]] = free[cols]
+        return out
 
     def decide(self, view: LocalView, memory: Ch4Memory) -> Decision:
-        if self.plus_control != "mean":
-            return super().decide(view, memory)
         x = local_points(view.displacements)
-        now = memory.activations
-        memory.tabu = {p: t for p, t in memory.tabu.items() if t > now}
-        pi, res = self._fit(x, memory)
-        # a false equilibrium: at rest, yet the fitted neighbourhood does not fit
-        rms = float(np.sqrt(res / x.shape[0]))
-        u = (x - (self.D[pi] - self.D[pi[0]])).mean(axis=0)
-        # progress: the fit's residual keeps falling while the team converges
-        if int(pi[0]) != memory.own or rms < 0.99 * memory.best_rms:
-            memory.best_rms = rms
-            memory.bad = 0
-        else:
-            memory.bad += 1
-        # at rest with a bad fit, or a bad fit kept for `patience` activations
-        resting = float(np.hypot(*u)) < self.stuck_speed
-        if rms > self.stuck_rms and (resting or memory.bad >= self.patience):
-            memory.tabu[int(pi[0])] = now + self.tabu_len
-            memory.escapes += 1
-            memory.bad = 0
-            memory.best_rms = np.inf
-            pi, res = self._fit(x, memory)
-        # hysteresis: keep the current mapping unless the new one fits clearly better
-        if self.hysteresis > 0 and memory.labels.size and memory.own >= 0:
-            have = {int(lb): k for k, lb in enumerate(memory.labels)}
-            rows = [have.get(int(lb), -1) for lb in view.neighbour_ids]
-            if all(r >= 0 for r in rows) and len(rows) == memory.labels.size:
-                xs = np.vstack([[0.0, 0.0], memory.desired[rows]])  # current desired
-                r_cur = x - xs
-                cur = float(((r_cur - r_cur.mean(axis=0)) ** 2).sum())
-                if res > (1.0 - self.hysteresis) * cur and memory.own not in memory.tabu:
-                    memory.activations += 1
-                    return Decision(None, "none")
-        own = int(pi[0])
         lab = view.neighbour_ids.astype(np.int64)
-        des = self.D[pi[1:]] - self.D[pi[0]]
+        memory.activations += 1
+        gathered = x.shape[0] == self.D.shape[0] and (
+            not self.gather or float(np.max(np.hypot(*x.T))) <= self.lock_radius
+        )
+        if not memory.locked and not gathered:
+            own = memory.own
+            if own < 0:
+                own = int(centred_fit(x, self.D, self.R, self._tree)[0][0])
+            pts = np.full(lab.size, -1, dtype=np.int64)
+            des = np.zeros((lab.size, 2))  # rendezvous
+        elif not memory.locked:
+            pi, _ = centred_fit(x, self.D, self.R, self._tree)
+            own, pts = int(pi[0]), pi[1:].astype(np.int64)
+            memory.locked = True
+            memory.lock_age = 0
+            des = (
+                np.zeros((lab.size, 2))
+                if self.gather and self.dwell > 0
+                else (self.D[pts] - self.D[own])
+            )
+        else:
+            memory.lock_age += 1
+            own = memory.own
+            have = dict(zip(memory.labels.tolist(), memory.points.tolist(), strict=True))
+            pts = np.array([have.get(int(lb), -1) for lb in lab], dtype=np.int64)
+            pts = self._complete(x, own, pts)
+            if self.hysteresis < 1.0:
+                pi, res = centred_fit(x, self.D, self.R, self._tree)
+                cur_pi = np.concatenate([[own], pts])
+                r = x - self.D[cur_pi]
+                cur = float(((r - r.mean(axis=0)) ** 2).sum())
+                if res < (1.0 - self.hysteresis) * cur:
+                    own, pts = int(pi[0]), pi[1:].astype(np.int64)
+            if self.gather and memory.lock_age < self.dwell:
+                des = np.zeros((lab.size, 2))  # keep contracting with the others
+            else:
+                des = self.D[pts] - self.D[own]
         changed = (
             own != memory.own
             or not np.array_equal(lab, memory.labels)
-            or (des.shape != memory.desired.shape or not np.allclose(des, memory.desired))
+            or not np.array_equal(pts, memory.points)
+            or des.shape != memory.desired.shape
+            or not np.array_equal(des, memory.desired)
         )
-        memory.activations += 1
         if changed:
             memory.valid += 1
-            memory.labels, memory.desired = lab, des
+            memory.labels, memory.points, memory.desired = lab, pts, des
             self._stack = None
         old, memory.own = memory.own, own
         if own != old:
@@ -542,22 +488,19 @@ class ArbitraryPlusProtocol(_Ch4Base):
         return Decision(None, "valid" if changed else "none")
 
     def control(self, batch: ViewBatch, memories: list[Any]) -> np.ndarray:
-        if self.plus_control != "mean":
-            return super().control(batch, memories)
-        u = super().control(batch, memories)  # sets the cache and the norm sum
+        super().control(batch, memories)  # builds the edge cache, records the norm sum
         obs, lab, des = self._stack
+        n = batch.n
+        if batch.observer.size == 0 or obs.size == 0:
+            return np.zeros((n, 2))
         big = np.int64(1) << 40
         row_keys = batch.observer.astype(np.int64) * big + batch.neighbour_ids
         order = np.argsort(row_keys, kind="stable")
         sk = row_keys[order]
         ek = obs * big + lab
-        if sk.size == 0 or ek.size == 0:
-            return np.zeros((batch.n, 2))
         pos = np.minimum(np.searchsorted(sk, ek), sk.size - 1)
         hit = sk[pos] == ek
         rows = order[pos[hit]]
         phi = batch.displacements[rows] - des[hit]
-        total = sum_rows(obs[hit], phi, batch.n)
-        count = np.bincount(obs[hit], minlength=batch.n) + 1.0
-        del u
-        return total / count[:, None]
+        count = np.bincount(obs[hit], minlength=n) + 1.0  # the robot itself
+        return sum_rows(obs[hit], phi, n) / count[:, None]
