@@ -145,3 +145,28 @@ def test_perturb_makes_assumption_hold(tmp_path):
     p = _cli(f)
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout)["n_robots"] == 5
+
+
+def test_reproduce_ch4_writes_every_file(tmp_path):
+    from swarmshaper.experiments.ch4 import random_study, reproduce
+
+    paths = reproduce(
+        tmp_path, t_max=0.5, sweep_probabilities=(0.5,), sweep_seeds=1, sweep_t_max=0.5, workers=1
+    )
+    paths += random_study(tmp_path, sizes=(8,), runs=1, t_max=0.5, workers=1)
+    names = {p.name for p in paths}
+    assert {
+        "teams.md",
+        "teams.csv",
+        "sweep.csv",
+        "sweep.md",
+        "fig_4_6_edge_norm.png",
+        "fig_4_7_sweep.png",
+        "random.md",
+        "random.csv",
+    } <= names
+    assert {f"fig_4_2_team1_{v}.png" for v in ("ch4-arbitrary", "ch4-arbitrary-plus")} <= names
+    for p in paths:
+        assert p.stat().st_size > 0
+    rows = (tmp_path / "teams.csv").read_text().splitlines()
+    assert len(rows) == 1 + 6  # header + 2 teams x 3 variants

@@ -187,11 +187,22 @@ def reproduce_ch2(runs: int, out_dir: Path, seed: int) -> None:
     show_default=True,
 )
 @click.option("--sweep-seeds", type=click.IntRange(min=1), default=3, show_default=True)
-def reproduce_ch4(out_dir: Path, sweep_seeds: int) -> None:
+@click.option(
+    "--random-runs",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Also run random formations of 8, 20 and 50 robots with this many seeds.",
+)
+def reproduce_ch4(out_dir: Path, sweep_seeds: int, random_runs: int) -> None:
     """Section 4.5: both teams from the exact starts, Figures 4.2-4.7."""
-    from swarmshaper.experiments.ch4 import reproduce
+    from swarmshaper.experiments.ch4 import random_study, reproduce
 
-    for p in reproduce(out_dir, sweep_seeds=sweep_seeds, progress=sys.stderr.isatty()):
+    tty = sys.stderr.isatty()
+    paths = reproduce(out_dir, sweep_seeds=sweep_seeds, progress=tty)
+    if random_runs:
+        paths += random_study(out_dir, runs=random_runs, progress=tty)
+    for p in paths:
         click.echo(f"wrote {p}")
 
 

@@ -123,6 +123,10 @@ def mapping_evidence(rec) -> dict[str, Any]:
 
 
 def _one(args: tuple[int, str, float | None, int, float]) -> dict[str, Any]:
+    return _one_with_recording(args)[0]
+
+
+def _one_with_recording(args: tuple[int, str, float | None, int, float]):
     k, protocol, act, seed, t_max = args
     res = run(thesis_scenario(k, protocol, activation_probability=act, seed=seed, t_max=t_max))
     m = res.metrics
@@ -150,10 +154,10 @@ def _one(args: tuple[int, str, float | None, int, float]) -> dict[str, Any]:
         },
     }
     out.update(mapping_evidence(res.recording))
-    return out
+    return out, res.recording
 
 
-def _pool(jobs, workers, progress):
+def _pool(jobs, workers, progress, fn=None):
     bar = None
     if progress:
         from tqdm import tqdm
@@ -161,7 +165,7 @@ def _pool(jobs, workers, progress):
         bar = tqdm(total=len(jobs), unit="run", leave=False)
     out = []
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        for r in pool.map(_one, jobs):
+        for r in pool.map(fn or _one, jobs):
             out.append(r)
             if bar is not None:
                 bar.update()
@@ -196,7 +200,9 @@ def reproduce(
     workers = workers or min(4, os.cpu_count() or 1)
     written: list[Path] = []
     jobs = [(k, p, None, 0, t_max) for k in (1, 2) for p in VARIANTS]
-    teams = _pool(jobs, workers, progress)
+    done = _pool(jobs, workers, progress, _one_with_recording)
+    teams = [row for row, _ in done]
+    recordings = {(row["team"], row["protocol"]): rec for row, rec in done}
     keys = list(teams[0])
     with open(out / "teams.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys)
@@ -233,7 +239,7 @@ def reproduce(
     for k, fig_no in ((1, "4_2"), (2, "4_4")):
         start, D = team(k)
         for p in VARIANTS:
-            rec = run(thesis_scenario(k, p, t_max=t_max)).recording
+            rec = recordings[(k, p)]
             fig, axes = plt.subplots(
                 1,
                 2,
@@ -362,7 +368,8 @@ def random_study(
     *,
     sizes: tuple[int, ...] = (8, 20, 50),
     runs: int = 20,
-    protocols: tuple[str, ...] = VARIANTS,
+    protocols: tuple[str, ...] = ("ch4-probabilistic", "ch4-arbitrary-plus"),
+    faithful_sizes: tuple[int, ...] = (8,),
     t_max: float = 60.0,
     root_seed: int = 0,
     progress: bool = False,
@@ -371,14 +378,22 @@ def random_study(
     """Random arbitrary formations of several sizes: success, path ratio, time.
 
     Seeds come from ``SeedSequence(root_seed).spawn(runs)``; run k of every
-    variant and size uses the same seed.
+    variant and size uses the same seed.  The faithful protocols cost about
+    13 ms per activation at n = 20 (minutes per run), so they run only at
+    ``faithful_sizes``.
     """
     from swarmshaper.experiments.ch2 import run_seeds
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     seeds = run_seeds(root_seed, runs)
-    jobs = [(n, p, s, t_max) for n in sizes for p in protocols for s in seeds]
+    jobs = [
+        (n, p, s, t_max)
+        for n in sizes
+        for p in protocols
+        for s in seeds
+        if p == "ch4-arbitrary-plus" or n in faithful_sizes
+    ]
     workers = workers or min(4, os.cpu_count() or 1)
     bar = None
     if progress:
@@ -406,6 +421,8 @@ def random_study(
     for n in sizes:
         for p in protocols:
             sel = [r for r in rows if r["n"] == n and r["protocol"] == p]
+            if not sel:
+                continue
             ok = [r for r in sel if r["converged"]]
             oc: dict[str, int] = {}
             for r in sel:

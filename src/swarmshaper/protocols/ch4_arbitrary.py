@@ -402,7 +402,8 @@ class ArbitraryPlusProtocol(_Ch4Base):
         self.gather = bool(options.extra.get("gather", True))
         self.hysteresis = float(options.extra.get("hysteresis", 1.0))
         self.lock_radius = float(options.extra.get("lock_radius", 0.5)) * self.R
-        self.dwell = int(options.extra.get("dwell_activations", 200))
+        # the dwell is 200 steps' worth of activations (2 s at dt = 0.01 s)
+        self.dwell = max(1, round(int(options.extra.get("dwell_steps", 200)) * self.p))
 
     def triggered(self, batch: ViewBatch, rng: np.random.Generator) -> np.ndarray:
         if self.p >= 1.0:
