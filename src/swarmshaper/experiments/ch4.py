@@ -122,6 +122,49 @@ def mapping_evidence(rec) -> dict[str, Any]:
     }
 
 
+def decision_disagreement(rec, scenario: Scenario, every_s: float = 5.0) -> dict[str, float]:
+    """How often robots' mapping decisions disagree, replayed from a recording.
+
+    At snapshots every ``every_s`` seconds each robot's decision is recomputed
+    from its own view (decisions are deterministic functions of the view).
+    For every robot i and sensed neighbour j it records whether i's groups give
+    j more than one point (``within``: the robot's own cliques disagree) and
+    whether none of them is the point j gives itself (``across``: neighbours
+    disagree about j).
+
+    Returns
+    -------
+    dict
+        ``within`` and ``across`` as fractions of (i, j) pairs.
+    """
+    from swarmshaper.engine.localview import LocalView
+    from swarmshaper.engine.sensing import sense
+    from swarmshaper.protocols import PROTOCOLS
+
+    prot = PROTOCOLS.get(scenario.protocol)(scenario.formation, scenario.protocol_options)
+    step = max(1, int(round(every_s / max(rec.times[1] - rec.times[0], 1e-9))))
+    within = across = total = 0
+    for k in range(0, rec.times.size, step):
+        x = rec.positions[k]
+        links = sense(x, scenario.sensing)
+        own_pts, given = {}, {}
+        for i in range(x.shape[0]):
+            a, b = links.offsets[i], links.offsets[i + 1]
+            v = LocalView(i, -1, links.displacement[a:b], np.arange(b - a), np.full(b - a, -1))
+            own, mapped = prot.map_neighbourhood(v)
+            own_pts[i] = own
+            tg = links.target[a:b]
+            for g, pts in mapped:
+                for member, pt in zip(g, pts, strict=True):
+                    if member > 0:
+                        given.setdefault((i, int(tg[member - 1])), set()).add(int(pt))
+        for (_i, j), pts in given.items():
+            total += 1
+            within += len(pts) > 1
+            across += own_pts[j] not in pts
+    return {"within": within / max(total, 1), "across": across / max(total, 1)}
+
+
 def _one(args: tuple[int, str, float | None, int, float]) -> dict[str, Any]:
     return _one_with_recording(args)[0]
 
@@ -154,6 +197,10 @@ def _one_with_recording(args: tuple[int, str, float | None, int, float]):
         },
     }
     out.update(mapping_evidence(res.recording))
+    sc = thesis_scenario(k, protocol, activation_probability=act, seed=seed, t_max=t_max)
+    out.update(
+        {f"disagree_{key}": v for key, v in decision_disagreement(res.recording, sc).items()}
+    )
     return out, res.recording
 
 
@@ -213,8 +260,9 @@ def reproduce(
         f"# Section 4.5 teams from the thesis's exact starts (t_max {t_max:g} s)",
         "",
         "| team | variant | converged | outcome | t_conv (s) | formation error (m) | "
-        "activations | valid | remaps | returns | time with a shared point | at rest at end |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "activations | valid | remaps | returns | time with a shared point | at rest at end | "
+        "groups disagree | neighbours disagree |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in teams:
         md.append(
@@ -222,7 +270,8 @@ def reproduce(
             f"{r['converged']} | {r['outcome']} | {r['t_converged'] or '-'} | "
             f"{r['formation_error']:.3f} | {r['protocol_activations']} | "
             f"{r['valid_activations']} | {r['remaps']} | {r['returns']} | "
-            f"{100 * r['duplicate_time_fraction']:.0f}% | {r['final_rest']} |"
+            f"{100 * r['duplicate_time_fraction']:.0f}% | {r['final_rest']} | "
+            f"{100 * r['disagree_within']:.0f}% | {100 * r['disagree_across']:.0f}% |"
         )
     md += [
         "",
@@ -231,6 +280,9 @@ def reproduce(
         "returns: remaps to a point the robot held before (mapping loops); time with a",
         "shared point: share of steps in which two robots claim one point (disagreeing",
         "decisions); at rest at end with the formation unreached: a local minimum.",
+        "groups disagree: share of (robot, neighbour) pairs, at snapshots every 5 s, in which",
+        "the robot's own cliques give the neighbour different points; neighbours disagree:",
+        "share in which no clique gives the neighbour the point it takes itself.",
     ]
     (out / "teams.md").write_text("\n".join(md) + "\n")
     written.append(out / "teams.md")
