@@ -165,6 +165,42 @@ def decision_disagreement(rec, scenario: Scenario, every_s: float = 5.0) -> dict
     return {"within": within / max(total, 1), "across": across / max(total, 1)}
 
 
+def j_orientation_evidence(k: int) -> dict[str, int]:
+    """At team k's exact start (its formation turned by 120 degrees), how often the
+    faithful decision prefers, by J (4.12), another mapping over the shape-true one
+    (robot r to point r, the correspondence of the turn)."""
+    from swarmshaper.engine.localview import LocalView
+    from swarmshaper.engine.sensing import sense
+    from swarmshaper.protocols import PROTOCOLS
+    from swarmshaper.protocols.ch4_arbitrary import _j_scores
+    from swarmshaper.protocols.ch4_groups import local_points
+
+    start, D = team(k)
+    x, D = np.asarray(start, float), np.asarray(D, float)
+    sc = thesis_scenario(k, "ch4-arbitrary")
+    prot = PROTOCOLS.get("ch4-arbitrary")(sc.formation, sc.protocol_options)
+    links = sense(x, sc.sensing)
+    prefer = groups = own_true = 0
+    for i in range(x.shape[0]):
+        a, b = links.offsets[i], links.offsets[i + 1]
+        v = LocalView(i, -1, links.displacement[a:b], np.arange(b - a), np.full(b - a, -1))
+        own, mapped = prot.map_neighbourhood(v)
+        own_true += own == i
+        ids = np.concatenate([[i], links.target[a:b]])
+        xl = local_points(links.displacement[a:b])
+        for g, pts in mapped:
+            j_true = _j_scores(xl[g], D[ids[g]][None])[0]
+            j_chosen = _j_scores(xl[g], D[pts][None])[0]
+            groups += 1
+            prefer += j_chosen > j_true + 1e-9
+    return {
+        "groups": groups,
+        "j_prefers_other": prefer,
+        "robots": x.shape[0],
+        "own_point_shape_true": own_true,
+    }
+
+
 def _one(args: tuple[int, str, float | None, int, float]) -> dict[str, Any]:
     return _one_with_recording(args)[0]
 
@@ -283,7 +319,16 @@ def reproduce(
         "groups disagree: share of (robot, neighbour) pairs, at snapshots every 5 s, in which",
         "the robot's own cliques give the neighbour different points; neighbours disagree:",
         "share in which no clique gives the neighbour the point it takes itself.",
+        "",
     ]
+    for k in (1, 2):
+        e = j_orientation_evidence(k)
+        md.append(
+            f"At team {k}'s exact start (its formation turned by 120 degrees), J (4.12) "
+            f"prefers another mapping over the shape-true one in {e['j_prefers_other']} of "
+            f"{e['groups']} groups, and {e['own_point_shape_true']} of {e['robots']} robots "
+            "take their shape-true point."
+        )
     (out / "teams.md").write_text("\n".join(md) + "\n")
     written.append(out / "teams.md")
 
