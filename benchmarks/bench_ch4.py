@@ -3,7 +3,8 @@ activations per robot, and the cost of a step in which no protocol runs.
 
 For each protocol and n: a random formation of n points (spacing 10 m,
 connected under R = 35 m), a random connected start with mean sensing degree
-about 12, dt = 0.01 s, 2 simulated seconds.  Each case runs in a fresh
+about 12, dt = 0.01 s, 1 simulated second (the always-active faithful
+protocol only up to n = 50: it costs about 13 ms per activation).  Each case runs in a fresh
 process.  Time per activation is the wall time spent in the protocol's
 decision call divided by the number of calls.  "quiet" cases start every
 robot on its formation point and use an activation probability of 1e-12, so
@@ -35,7 +36,7 @@ CASES = (
     ("ch4-arbitrary", None),
 )
 #: the always-active faithful protocol is only run up to this size
-ALWAYS_MAX_N = 200
+ALWAYS_MAX_N = 50
 
 
 def _case(protocol: str, act: float | None, n: int, quiet: bool, t_sim: float) -> dict:
@@ -100,7 +101,7 @@ def _case(protocol: str, act: float | None, n: int, quiet: bool, t_sim: float) -
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[8, 50, 200, 1000])
-    ap.add_argument("--t-sim", type=float, default=2.0)
+    ap.add_argument("--t-sim", type=float, default=1.0)
     ap.add_argument("--one", nargs=4, metavar=("PROTOCOL", "ACT", "N", "QUIET"))
     a = ap.parse_args()
     if a.one:
@@ -108,27 +109,46 @@ def main() -> None:
         print(json.dumps(_case(a.one[0], act, int(a.one[2]), a.one[3] == "1", a.t_sim)))
         return
     rows = []
-    jobs = [(p, act, n, False) for p, act in CASES for n in a.sizes
-            if act is not None or n <= ALWAYS_MAX_N]
+    jobs = [
+        (p, act, n, False)
+        for p, act in CASES
+        for n in a.sizes
+        if act is not None or n <= ALWAYS_MAX_N
+    ]
     jobs += [(p, act, n, True) for p, act in CASES[:2] for n in a.sizes]
     for p, act, n, quiet in jobs:
-        cmd = [sys.executable, __file__, "--one", p, "none" if act is None else str(act),
-               str(n), "1" if quiet else "0", "--t-sim", str(a.t_sim)]
+        cmd = [
+            sys.executable,
+            __file__,
+            "--one",
+            p,
+            "none" if act is None else str(act),
+            str(n),
+            "1" if quiet else "0",
+            "--t-sim",
+            str(a.t_sim),
+        ]
         res = subprocess.run(cmd, capture_output=True, text=True, check=True)
         rows.append(json.loads(res.stdout))
         print(json.dumps(rows[-1]), file=sys.stderr)
-    print(f"Machine: {platform.machine()}, Python {platform.python_version()}, numpy "
-          f"{np.__version__}; {a.t_sim} simulated s per case, dt = 0.01 s, R = 35 m\n")
-    print("| protocol | activation probability | n | start | wall per sim-s (s) | "
-          "us per robot-step | activations per robot | ms per activation | peak RSS (MB) |")
+    print(
+        f"Machine: {platform.machine()}, Python {platform.python_version()}, numpy "
+        f"{np.__version__}; {a.t_sim} simulated s per case, dt = 0.01 s, R = 35 m\n"
+    )
+    print(
+        "| protocol | activation probability | n | start | wall per sim-s (s) | "
+        "us per robot-step | activations per robot | ms per activation | peak RSS (MB) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         act = "always" if r["activation"] is None else f"{r['activation']:g}"
-        print(f"| {r['protocol']} | {act} | {r['n']} | "
-              f"{'on formation (quiet)' if r['quiet'] else 'random'} | "
-              f"{r['wall_per_sim_s']:.3f} | {r['us_per_robot_step']:.1f} | "
-              f"{r['activations_per_robot']:.1f} | {r['ms_per_activation']:.2f} | "
-              f"{r['peak_rss_mb']:.0f} |")
+        print(
+            f"| {r['protocol']} | {act} | {r['n']} | "
+            f"{'on formation (quiet)' if r['quiet'] else 'random'} | "
+            f"{r['wall_per_sim_s']:.3f} | {r['us_per_robot_step']:.1f} | "
+            f"{r['activations_per_robot']:.1f} | {r['ms_per_activation']:.2f} | "
+            f"{r['peak_rss_mb']:.0f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -65,12 +65,15 @@ def test_decision_ignores_robots_out_of_range(protocol):
     assert decisions[0] == decisions[1]
 
 
-def test_five_robot_team_reaches_formation_under_plus():
-    res = run(thesis_scenario(2, "ch4-arbitrary-plus", t_max=40.0))
+@pytest.mark.parametrize("k", [1, 2])
+def test_section_4_5_teams_reach_formation_under_plus(k):
+    """Both thesis teams (8 and 5 robots) from the exact starts (4.46)-(4.47)."""
+    res = run(thesis_scenario(k, "ch4-arbitrary-plus", t_max=40.0))
     m = res.metrics
+    n = 8 if k == 1 else 5
     assert m["converged"] and m["one_to_one"], m["outcome"]
     assert m["formation_error"] <= 0.1 and m["shape_error"] <= 0.1 + 1e-9
-    assert sorted(m["final_mapping"]) == [1, 2, 3, 4, 5]
+    assert sorted(m["final_mapping"]) == list(range(1, n + 1))
 
 
 def test_faithful_protocol_runs_and_reports_evidence():
