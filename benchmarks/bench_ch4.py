@@ -3,7 +3,7 @@ activations per robot, and the cost of a step in which no protocol runs.
 
 For each protocol and n: a random formation of n points (spacing 10 m,
 connected under R = 35 m), a random connected start with mean sensing degree
-about 12, dt = 0.01 s, 1 simulated second (the always-active faithful
+about 12, dt = 0.01 s, 2 simulated seconds (the always-active faithful
 protocol only up to n = 50: it costs about 13 ms per activation).  Each case runs in a fresh
 process.  Time per activation is the wall time spent in the protocol's
 decision call divided by the number of calls.  "quiet" cases start every
@@ -101,7 +101,7 @@ def _case(protocol: str, act: float | None, n: int, quiet: bool, t_sim: float) -
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[8, 50, 200, 1000])
-    ap.add_argument("--t-sim", type=float, default=1.0)
+    ap.add_argument("--t-sim", type=float, default=2.0)
     ap.add_argument("--one", nargs=4, metavar=("PROTOCOL", "ACT", "N", "QUIET"))
     a = ap.parse_args()
     if a.one:
