@@ -10,7 +10,6 @@ problem.  The keys are documented in ``docs/scenarios.md``.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -26,6 +25,7 @@ from swarmshaper.engine.stop import STOP_RULES, StopParams
 from swarmshaper.errors import InputError, suggest
 from swarmshaper.protocols import PROTOCOLS, ProtocolOptions
 from swarmshaper.registry import Registry
+from swarmshaper.tomlfile import read_toml
 
 __all__ = ["Scenario", "load_scenario", "scenario_from_dict", "FORMATIONS"]
 
@@ -378,12 +378,4 @@ def load_scenario(path: str | Path) -> Scenario:
         Unreadable or malformed TOML, or any invalid field.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise InputError("(file)", f"cannot read: {e.strerror or e}", str(path)) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError("(toml)", f"malformed TOML: {e}", str(path)) from None
-    return scenario_from_dict(data, file=str(path), base_dir=path.parent)
+    return scenario_from_dict(read_toml(path), file=str(path), base_dir=path.parent)

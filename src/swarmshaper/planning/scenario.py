@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import csv
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -38,6 +37,7 @@ from swarmshaper.errors import InputError
 from swarmshaper.planning.api import validate_discs, validate_point
 from swarmshaper.planning.follow import FollowParams
 from swarmshaper.planning.obstacles import discs_from_points, points_from_occupancy_image
+from swarmshaper.tomlfile import read_toml
 
 __all__ = ["PlanScenario", "load_plan_scenario", "plan_scenario_from_dict", "read_csv_columns"]
 
@@ -241,12 +241,4 @@ def _point_discs(p: PointsModel, base: Path) -> np.ndarray:
 def load_plan_scenario(path: str | Path) -> PlanScenario:
     """Read and validate a planning scenario file."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise InputError("(file)", f"cannot read: {e.strerror or e}", str(path)) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError("(toml)", f"malformed TOML: {e}", str(path)) from None
-    return plan_scenario_from_dict(data, file=str(path), base_dir=path.parent)
+    return plan_scenario_from_dict(read_toml(path), file=str(path), base_dir=path.parent)

@@ -113,6 +113,29 @@ def unit_edge_control(observer: np.ndarray, phi: np.ndarray, n: int) -> tuple[np
     return sum_rows(observer, unit, n), float(norm.sum())
 
 
+def match_edges(
+    batch: ViewBatch, obs: np.ndarray, lab: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Find each remembered edge ``(robot obs[e], track label lab[e])`` in this step's views.
+
+    Returns
+    -------
+    hit, rows
+        ``(q,)`` bool: the edge's neighbour is still sensed; the batch row of each
+        hit edge.
+    """
+    big = np.int64(1) << 40
+    row_keys = batch.observer.astype(np.int64) * big + batch.neighbour_ids
+    order = np.argsort(row_keys, kind="stable")
+    sk = row_keys[order]
+    ek = obs * big + lab
+    if sk.size == 0:
+        return np.zeros(ek.size, dtype=bool), np.empty(0, dtype=np.intp)
+    pos = np.minimum(np.searchsorted(sk, ek), sk.size - 1)
+    hit = sk[pos] == ek
+    return hit, order[pos[hit]]
+
+
 def _perms(s: int) -> np.ndarray:
     return np.array(list(itertools.permutations(range(s))), dtype=np.intp).reshape(-1, s)
 
@@ -204,15 +227,7 @@ class _Ch4Base(Protocol):
         if obs.size == 0:
             self.edge_norm_sum = 0.0
             return np.zeros((n, 2))
-        # match each remembered edge to this step's sensing row by (robot, track label)
-        big = np.int64(1) << 40
-        row_keys = batch.observer.astype(np.int64) * big + batch.neighbour_ids
-        order = np.argsort(row_keys, kind="stable")
-        sk = row_keys[order]
-        ek = obs * big + lab
-        pos = np.minimum(np.searchsorted(sk, ek), sk.size - 1)
-        hit = sk[pos] == ek if sk.size else np.zeros(ek.size, dtype=bool)
-        rows = order[pos[hit]]
+        hit, rows = match_edges(batch, obs, lab)
         phi = batch.displacements[rows] - des[hit]  # (x_j - x_i) - (d_j - d_i)
         u, self.edge_norm_sum = unit_edge_control(obs[hit], phi, n)
         return u
@@ -494,14 +509,7 @@ class ArbitraryPlusProtocol(_Ch4Base):
         n = batch.n
         if batch.observer.size == 0 or obs.size == 0:
             return np.zeros((n, 2))
-        big = np.int64(1) << 40
-        row_keys = batch.observer.astype(np.int64) * big + batch.neighbour_ids
-        order = np.argsort(row_keys, kind="stable")
-        sk = row_keys[order]
-        ek = obs * big + lab
-        pos = np.minimum(np.searchsorted(sk, ek), sk.size - 1)
-        hit = sk[pos] == ek
-        rows = order[pos[hit]]
+        hit, rows = match_edges(batch, obs, lab)
         phi = batch.displacements[rows] - des[hit]
         count = np.bincount(obs[hit], minlength=n) + 1.0  # the robot itself
         return sum_rows(obs[hit], phi, n) / count[:, None]
