@@ -35,8 +35,43 @@ CASES = (
     ("ch4-arbitrary-plus", 0.06),
     ("ch4-arbitrary", None),
 )
-#: the always-active faithful protocol is only run up to this size
-ALWAYS_MAX_N = 50
+#: full runs from random starts only up to these sizes (the decision search
+#: of both protocols visits every point of D, so an activation costs O(N))
+FULL_MAX_N = {"ch4-probabilistic": 50, "ch4-arbitrary": 8, "ch4-arbitrary-plus": 200}
+#: quiet runs (every robot decides once at t0) only up to these sizes
+QUIET_MAX_N = {"ch4-probabilistic": 50, "ch4-arbitrary-plus": 1000}
+
+
+def _activation_cost(protocol: str, n: int, samples: int = 20) -> dict:
+    """Median wall time of one decision on views from a random start (fixed density)."""
+    from swarmshaper import formations as fm
+    from swarmshaper.engine.localview import LocalView
+    from swarmshaper.engine.sensing import SensingParams, sense
+    from swarmshaper.protocols import PROTOCOLS, ProtocolOptions
+    from swarmshaper.protocols.ch4_arbitrary import Ch4Memory
+
+    R = 35.0
+    rng = np.random.default_rng(0)
+    D = fm.random_formation(n, spacing=10.0, connect_range=R, rng=rng)
+    region = math.sqrt(n * math.pi * R * R / 12.0)
+    x = fm.random_connected_points(n, region=region, connect_range=R, rng=rng)
+    extra = {"activation_probability": 0.06}
+    prot = PROTOCOLS.get(protocol)(D, ProtocolOptions(R, R, extra=extra))
+    links = sense(x, SensingParams(R))
+    times, sizes = [], []
+    for i in rng.choice(n, size=min(samples, n), replace=False):
+        a, b = links.offsets[i], links.offsets[i + 1]
+        v = LocalView(int(i), -1, links.displacement[a:b], np.arange(b - a), np.full(b - a, -1))
+        t = time.perf_counter()
+        prot.decide(v, Ch4Memory())
+        times.append(time.perf_counter() - t)
+        sizes.append(b - a)
+    return {
+        "protocol": protocol,
+        "n": n,
+        "ms_per_activation": 1e3 * float(np.median(times)),
+        "mean_neighbours": float(np.mean(sizes)),
+    }
 
 
 def _case(protocol: str, act: float | None, n: int, quiet: bool, t_sim: float) -> dict:
@@ -103,19 +138,18 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[8, 50, 200, 1000])
     ap.add_argument("--t-sim", type=float, default=2.0)
     ap.add_argument("--one", nargs=4, metavar=("PROTOCOL", "ACT", "N", "QUIET"))
+    ap.add_argument("--cost", nargs=2, metavar=("PROTOCOL", "N"))
     a = ap.parse_args()
+    if a.cost:
+        print(json.dumps(_activation_cost(a.cost[0], int(a.cost[1]))))
+        return
     if a.one:
         act = None if a.one[1] == "none" else float(a.one[1])
         print(json.dumps(_case(a.one[0], act, int(a.one[2]), a.one[3] == "1", a.t_sim)))
         return
     rows = []
-    jobs = [
-        (p, act, n, False)
-        for p, act in CASES
-        for n in a.sizes
-        if act is not None or n <= ALWAYS_MAX_N
-    ]
-    jobs += [(p, act, n, True) for p, act in CASES[:2] for n in a.sizes]
+    jobs = [(p, act, n, False) for p, act in CASES for n in a.sizes if n <= FULL_MAX_N[p]]
+    jobs += [(p, act, n, True) for p, act in CASES[:2] for n in a.sizes if n <= QUIET_MAX_N[p]]
     for p, act, n, quiet in jobs:
         cmd = [
             sys.executable,
