@@ -1,19 +1,20 @@
 """Benchmark the Chapter 4 protocols: wall time per simulated second, time per activation,
 activations per robot, and the cost of a step in which no protocol runs.
 
-For each protocol and n: a random formation of n points (spacing 10 m,
-connected under R = 35 m), a random connected start with mean sensing degree
-about 12, dt = 0.01 s, 2 simulated seconds (the always-active faithful
-protocol only up to n = 50: it costs about 13 ms per activation).  Each case runs in a fresh
-process.  Time per activation is the wall time spent in the protocol's
-decision call divided by the number of calls.  "quiet" cases start every
-robot on its formation point and use an activation probability of 1e-12, so
-after t0 only sensing, tracking, the controller (4.8) / mean control, the
-monitor and the dynamics run.
+Full runs: a random formation of n points (spacing 10 m, connected under
+R = 35 m), a random connected start with mean sensing degree about 12,
+dt = 0.01 s, 2 simulated seconds, each in a fresh process; sizes are capped
+per protocol (``FULL_MAX_N``) because both decision searches visit every
+point of D, so one activation costs O(N).  Time per activation in a run is
+the wall time in the decision call over the number of calls.  "quiet" runs
+start every robot on its formation point with an activation probability of
+1e-12, so after t0 only sensing, tracking, the controller, the monitor and
+the dynamics run.  A separate table times one decision on views of a random
+start at the same density for every n (``--cost``).
 
 Usage::
 
-    python benchmarks/bench_ch4.py                 # prints a Markdown table
+    python benchmarks/bench_ch4.py                 # prints Markdown tables
     python benchmarks/bench_ch4.py --sizes 8 50
 """
 
