@@ -47,7 +47,7 @@ from swarmshaper.errors import InputError
 from swarmshaper.protocols.base import PROTOCOLS, Decision, Protocol
 from swarmshaper.protocols.ch2_initialisation import initial_mapping
 from swarmshaper.protocols.ch4_groups import (
-    divide_formation,
+    formation_division,
     local_points,
     mutual_neighbour_groups,
     own_control_partners,
@@ -160,10 +160,18 @@ class _Ch4Base(Protocol):
     def __init__(self, formation: np.ndarray, options) -> None:
         super().__init__(formation, options)
         self.R = float(options.sensing_range)
-        self.division = divide_formation(self.D)
+        self._division: dict[int, list[tuple[int, ...]]] = {}
         self._perm_cache: dict[int, np.ndarray] = {}
         self.edge_norm_sum = 0.0
         self._stack: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def division(self, size: int) -> list[tuple[int, ...]]:
+        """U^size D (4.6), computed on first use: only sizes that groups take are built."""
+        if size not in self._division:
+            self._division[size] = (
+                formation_division(self.D, size) if 1 <= size <= self.D.shape[0] else []
+            )
+        return self._division[size]
 
     # -- decisions ---------------------------------------------------------------
     def map_neighbourhood(self, view: LocalView) -> tuple[int, list[tuple[np.ndarray, np.ndarray]]]:
@@ -253,7 +261,7 @@ class ArbitraryProtocol(_Ch4Base):
     def _group_candidates(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Every (point array, J) candidate for one group at local points ``x`` (s, 2)."""
         s = x.shape[0]
-        sets = self.division.get(s, [])
+        sets = self.division(s)
         if not sets:
             return np.empty((0, s), dtype=np.intp), np.empty(0)
         sets_arr = np.asarray(sets, dtype=np.intp)
