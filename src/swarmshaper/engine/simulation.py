@@ -141,13 +141,11 @@ def simulate(
             own[i] = protocol.initialise(batch.view(i))
     for i in range(n):
         rec.event(0, i, "init", -1, int(own[i]))
-    for i in range(n):
-        memories[i] = protocol.init_memory(batch.view(i))
     channel.broadcast(own)
     if tracker is None and comms.delay == 0:
-        links, batch = views()
-        for i in range(n):
-            memories[i] = protocol.init_memory(batch.view(i))
+        links, batch = views()  # the first broadcasts arrive at t0 (memory M(t0))
+    for i in range(n):
+        memories[i] = protocol.init_memory(batch.view(i))
 
     step = 0
     t = 0.0
