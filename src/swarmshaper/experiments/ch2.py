@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-from concurrent.futures import ProcessPoolExecutor
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from swarmshaper.experiments._common import run_parallel, save_figure
 from swarmshaper.runner import run
 from swarmshaper.scenario import Scenario, scenario_from_dict
 
@@ -214,20 +213,7 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     seeds = run_seeds(root_seed, runs)
     jobs = [(p, s) for p in VARIANTS for s in seeds]
-    workers = workers or min(4, os.cpu_count() or 1)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(jobs), unit="run", leave=False)
-    results: list[dict[str, Any]] = []
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        for r in pool.map(_one, jobs, chunksize=4):
-            results.append(r)
-            if bar is not None:
-                bar.update()
-    if bar is not None:
-        bar.close()
+    results = run_parallel(_one, jobs, workers=workers, progress=progress, chunksize=4)
     by: dict[str, list[dict[str, Any]]] = {p: [] for p in VARIANTS}
     for r in results:
         by[r["protocol"]].append(r)
@@ -349,14 +335,6 @@ def reproduce(
     return written
 
 
-def _save(fig, path: Path) -> Path:
-    from swarmshaper.analysis.plots import _plt
-
-    fig.savefig(path, dpi=120)
-    _plt().close(fig)
-    return path
-
-
 def _figures(out: Path, seed: int, by: dict[str, list[dict[str, Any]]]) -> list[Path]:
     from swarmshaper.analysis.plots import _plt, plot_degree, plot_objective_map, plot_paths
 
@@ -369,12 +347,12 @@ def _figures(out: Path, seed: int, by: dict[str, list[dict[str, Any]]]) -> list[
         fig, ax = plt.subplots(figsize=(7, 6.5), constrained_layout=True)
         plot_paths(rec, ax, title=f"Figure 2.2 analogue: paths under {p} (seed {seed})")
         f = out / f"fig_2_2_paths_{p}.png"
-        paths.append(_save(fig, f))
+        paths.append(save_figure(fig, f))
     fig, ax = plt.subplots(figsize=(6, 6), constrained_layout=True)
     plot_objective_map(np.asarray(THESIS["objective_map"], float), ax, r=THESIS["control_range"])
     ax.set_title("Figure 2.3 analogue: objective map (grey: pairs within r)")
     f = out / "fig_2_3_objective_map.png"
-    paths.append(_save(fig, f))
+    paths.append(save_figure(fig, f))
     fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
     for p, rec in recs.items():
         plot_degree(rec, ax, label=p)
@@ -382,7 +360,7 @@ def _figures(out: Path, seed: int, by: dict[str, list[dict[str, Any]]]) -> list[
     ax.legend()
     ax.set_title(f"Figure 2.4 analogue: degree of d(X) (seed {seed})")
     f = out / "fig_2_4_degree.png"
-    paths.append(_save(fig, f))
+    paths.append(save_figure(fig, f))
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.5), constrained_layout=True)
     names = list(by)
     for ax, key in zip(axes, ("t_m", "t_converged", "path_ratio"), strict=True):
@@ -392,5 +370,5 @@ def _figures(out: Path, seed: int, by: dict[str, list[dict[str, Any]]]) -> list[
         ax.tick_params(axis="x", rotation=30)
         ax.grid(alpha=0.3)
     f = out / "fig_distributions.png"
-    paths.append(_save(fig, f))
+    paths.append(save_figure(fig, f))
     return paths

@@ -22,14 +22,13 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-from concurrent.futures import ProcessPoolExecutor
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from swarmshaper.experiments._common import run_parallel, save_figure
 from swarmshaper.runner import run
 from swarmshaper.scenario import Scenario, scenario_from_dict
 
@@ -240,31 +239,6 @@ def _one_with_recording(args: tuple[int, str, float | None, int, float]):
     return out, res.recording
 
 
-def _pool(jobs, workers, progress, fn=None):
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(jobs), unit="run", leave=False)
-    out = []
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        for r in pool.map(fn or _one, jobs):
-            out.append(r)
-            if bar is not None:
-                bar.update()
-    if bar is not None:
-        bar.close()
-    return out
-
-
-def _save(fig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
-
-
 def reproduce(
     out_dir: str | Path,
     *,
@@ -280,10 +254,9 @@ def reproduce(
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    workers = workers or min(4, os.cpu_count() or 1)
     written: list[Path] = []
     jobs = [(k, p, None, 0, t_max) for k in (1, 2) for p in VARIANTS]
-    done = _pool(jobs, workers, progress, _one_with_recording)
+    done = run_parallel(_one_with_recording, jobs, workers=workers, progress=progress)
     teams = [row for row, _ in done]
     recordings = {(row["team"], row["protocol"]): rec for row, rec in done}
     keys = list(teams[0])
@@ -351,7 +324,7 @@ def reproduce(
             )
             plot_objective_map(np.asarray(D, float), axes[1])
             axes[1].set_title(f"Figure {'4.3' if k == 1 else '4.5'}: formation D_{k}")
-            written.append(_save(fig, out / f"fig_{fig_no}_team{k}_{p}.png"))
+            written.append(save_figure(fig, out / f"fig_{fig_no}_team{k}_{p}.png"))
     # Figure 4.6: norm sum of control edges, six robots, p = 0.94
     fig, ax = plt.subplots(figsize=(9, 4.5), constrained_layout=True)
     for p in ("ch4-probabilistic", "ch4-arbitrary-plus"):
@@ -364,7 +337,7 @@ def reproduce(
     ax.grid(alpha=0.3)
     ax.legend()
     ax.set_title("Figure 4.6 analogue: six robots, thesis p = 0.94")
-    written.append(_save(fig, out / "fig_4_6_edge_norm.png"))
+    written.append(save_figure(fig, out / "fig_4_6_edge_norm.png"))
     # Figure 4.7: the sweep
     jobs = [
         (6, p, a, s, sweep_t_max)
@@ -372,7 +345,7 @@ def reproduce(
         for a in sweep_probabilities
         for s in range(sweep_seeds)
     ]
-    sweep = _pool(jobs, workers, progress)
+    sweep = run_parallel(_one, jobs, workers=workers, progress=progress)
     with open(out / "sweep.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(sweep[0]))
         w.writeheader()
@@ -401,7 +374,7 @@ def reproduce(
         ax.grid(alpha=0.3)
         ax.legend()
     fig.suptitle("Figure 4.7 analogue: six robots")
-    written.append(_save(fig, out / "fig_4_7_sweep.png"))
+    written.append(save_figure(fig, out / "fig_4_7_sweep.png"))
     md = [
         f"# Figure 4.7 sweep: six robots, {sweep_seeds} seeds per value, t_max {sweep_t_max:g} s",
         "",
@@ -491,20 +464,7 @@ def random_study(
         for s in seeds
         if p == "ch4-arbitrary-plus" or n in faithful_sizes
     ]
-    workers = workers or min(4, os.cpu_count() or 1)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(jobs), unit="run", leave=False)
-    rows = []
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        for r in pool.map(_one_random, jobs):
-            rows.append(r)
-            if bar is not None:
-                bar.update()
-    if bar is not None:
-        bar.close()
+    rows = run_parallel(_one_random, jobs, workers=workers, progress=progress)
     with open(out / "random.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from swarmshaper.experiments._common import save_figure
 from swarmshaper.planning.api import plan
 from swarmshaper.planning.clusters import identify_clusters
 from swarmshaper.planning.discs import filter_discs, union_area
@@ -44,14 +45,6 @@ def _scene(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         np.asarray(s["start"], float),
         np.asarray(s["goal"], float),
     )
-
-
-def _save(fig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
 
 
 def reproduce(out_dir: str | Path) -> list[Path]:
@@ -97,7 +90,7 @@ def reproduce(out_dir: str | Path) -> list[Path]:
     axes[1].set_title(
         f"Figure 6.7 analogue: {len(f.removed)} invalid (dashed) removed, {len(f.kept)} kept"
     )
-    written.append(_save(fig, out / "fig_6_6_6_7_filtering.png"))
+    written.append(save_figure(fig, out / "fig_6_6_6_7_filtering.png"))
 
     # Sections 6.3-6.4: clusters and the optimal path (Figures 6.13-6.15)
     discs, start, goal = _scene("clusters_11")
@@ -122,7 +115,7 @@ def reproduce(out_dir: str | Path) -> list[Path]:
         f"Figures 6.13-6.15 analogue: {len(cr.convex)} convex clusters, optimal path "
         f"{res.length:.3f} m ({res.n_segments} segments, {res.n_arcs} arcs)"
     )
-    written.append(_save(fig, out / "fig_6_13_6_15_clusters_path.png"))
+    written.append(save_figure(fig, out / "fig_6_13_6_15_clusters_path.png"))
 
     # Section 6.5: path following (Figures 6.16-6.19)
     # the robot's body (radius R) must clear the discs: plan with that clearance
@@ -147,11 +140,11 @@ def reproduce(out_dir: str | Path) -> list[Path]:
         f"Figures 6.16-6.18 analogue: goal reached in {fr.time_to_goal:.2f} s, "
         f"max tracking error {np.max(fr.tracking_error):.3f} m"
     )
-    written.append(_save(fig, out / "fig_6_16_6_18_following.png"))
+    written.append(save_figure(fig, out / "fig_6_16_6_18_following.png"))
     fig, ax = plt.subplots(figsize=(9, 4.5), constrained_layout=True)
     plot_wheel_speeds(fr, ax=ax)
     ax.set_title("Figure 6.19 analogue: wheel speeds")
-    written.append(_save(fig, out / "fig_6_19_wheel_speeds.png"))
+    written.append(save_figure(fig, out / "fig_6_19_wheel_speeds.png"))
 
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     written.append(out / "summary.json")
