@@ -29,7 +29,6 @@ def initial_mapping(
     D: np.ndarray,
     sensing_range: float,
     tree: cKDTree | None = None,
-    allowed: np.ndarray | None = None,
 ) -> tuple[int, np.ndarray, float]:
     """Solve (2.9) for one robot.
 
@@ -43,8 +42,6 @@ def initial_mapping(
         R (m).
     tree
         Optional prebuilt ``cKDTree(D)``.
-    allowed
-        Optional ``(m,)`` bool: the own points that may be chosen (default all).
 
     Returns
     -------
@@ -67,12 +64,10 @@ def initial_mapping(
     first_is_self = idx[:, 0] == cand
     nearest = np.where(first_is_self, dist[:, 1], dist[:, 0])
     lb = (nearest**2).reshape(m, k).sum(axis=1)
-    if allowed is not None:
-        lb = np.where(allowed, lb, np.inf)
     order = np.lexsort((np.arange(m), lb))
     best = (np.inf, -1, np.empty(0, dtype=np.intp))
     for c in order:
-        if lb[c] > best[0] + 1e-12 or not np.isfinite(lb[c]):
+        if lb[c] > best[0] + 1e-12:
             break
         # D_{d'}: the points within max(R, distance to the k-th nearest other point)
         near = np.asarray(tree.query_ball_point(D[c], sensing_range), dtype=np.intp)

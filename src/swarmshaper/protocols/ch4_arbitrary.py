@@ -218,30 +218,29 @@ class _Ch4Base(Protocol):
         return Decision(None, "valid" if changed else "none")
 
     # -- control -----------------------------------------------------------------
-    def control(self, batch: ViewBatch, memories: list[Any]) -> np.ndarray:
-        n = batch.n
-        if self._stack is None:
-            obs = (
-                np.concatenate(
-                    [np.full(m.labels.size, i, dtype=np.int64) for i, m in enumerate(memories)]
-                )
-                if n
-                else np.empty(0, dtype=np.int64)
+    def edge_errors(self, batch: ViewBatch, memories: list[Any]) -> tuple[np.ndarray, np.ndarray]:
+        """Each remembered edge still sensed: ``(robot, phi)`` with
+        ``phi = (x_j - x_i) - (d_j - d_i)``; records their norm sum (Figure 4.6)."""
+        if self._stack is None:  # rebuilt only after a decision changed some memory
+            obs = np.concatenate(
+                [np.full(m.labels.size, i, dtype=np.int64) for i, m in enumerate(memories)]
+                or [np.empty(0, dtype=np.int64)]
             )
-            lab = np.concatenate([m.labels for m in memories]) if n else obs
-            des = np.concatenate([m.desired for m in memories]) if n else np.empty((0, 2))
+            lab = np.concatenate([m.labels for m in memories] or [obs])
+            des = np.concatenate([m.desired for m in memories] or [np.empty((0, 2))])
             self._stack = (obs, lab, des)
         obs, lab, des = self._stack
         if obs.size == 0:
             self.edge_norm_sum = 0.0
-            return np.zeros((n, 2))
+            return obs, np.empty((0, 2))
         hit, rows = match_edges(batch, obs, lab)
-        phi = batch.displacements[rows] - des[hit]  # (x_j - x_i) - (d_j - d_i)
-        u, self.edge_norm_sum = unit_edge_control(obs[hit], phi, n)
-        return u
+        phi = batch.displacements[rows] - des[hit]
+        self.edge_norm_sum = float(np.sqrt(np.einsum("ij,ij->i", phi, phi)).sum())
+        return obs[hit], phi
 
-    def own_points_of(self, memories: list[Ch4Memory]) -> np.ndarray:
-        return np.array([m.own for m in memories], dtype=np.int64)
+    def control(self, batch: ViewBatch, memories: list[Any]) -> np.ndarray:
+        obs, phi = self.edge_errors(batch, memories)
+        return unit_edge_control(obs, phi, batch.n)[0]  # (4.8)
 
     def _perms_of(self, s: int) -> np.ndarray:
         if s not in self._perm_cache:
@@ -350,7 +349,6 @@ def centred_fit(
     tree,
     *,
     iterations: int = 4,
-    allowed: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """Map local points ``x`` ``(g, 2)`` (robot first) to distinct points of D.
 
@@ -360,21 +358,17 @@ def centred_fit(
     robot on its own point), then alternate the best translation (the mean
     residual) with an LSA over all points, while the residual falls.
 
-    ``allowed`` (``(m,)`` bool) restricts the robot's own point.
-
     Returns
     -------
     points, residual
         ``(g,)`` point of each member and the residual.
     """
-    own, neigh, _ = initial_mapping(x[1:], D, R, tree, allowed=allowed)
+    own, neigh, _ = initial_mapping(x[1:], D, R, tree)
     pi = np.concatenate([[own], neigh]).astype(np.intp)
     best = float(((x - D[pi] - (x - D[pi]).mean(axis=0)) ** 2).sum())
     for _ in range(iterations):
         t = (x - D[pi]).mean(axis=0)
         cost = ((x[:, None, :] - t - D[None, :, :]) ** 2).sum(-1)
-        if allowed is not None:
-            cost[0, ~allowed] = 1e18
         _, cols = linear_sum_assignment(cost)
         res = x - D[cols]
         val = float(((res - res.mean(axis=0)) ** 2).sum())
@@ -512,12 +506,7 @@ class ArbitraryPlusProtocol(_Ch4Base):
         return Decision(None, "valid" if changed else "none")
 
     def control(self, batch: ViewBatch, memories: list[Any]) -> np.ndarray:
-        super().control(batch, memories)  # builds the edge cache, records the norm sum
-        obs, lab, des = self._stack
+        obs, phi = self.edge_errors(batch, memories)
         n = batch.n
-        if batch.observer.size == 0 or obs.size == 0:
-            return np.zeros((n, 2))
-        hit, rows = match_edges(batch, obs, lab)
-        phi = batch.displacements[rows] - des[hit]
-        count = np.bincount(obs[hit], minlength=n) + 1.0  # the robot itself
-        return sum_rows(obs[hit], phi, n) / count[:, None]
+        count = np.bincount(obs, minlength=n) + 1.0  # the robot itself
+        return sum_rows(obs, phi, n) / count[:, None]
