@@ -22,10 +22,10 @@ from swarmshaper.engine.comms import CommsParams
 from swarmshaper.engine.sensing import SensingParams
 from swarmshaper.engine.simulation import EngineParams
 from swarmshaper.engine.stop import STOP_RULES, StopParams
-from swarmshaper.errors import InputError, suggest
+from swarmshaper.errors import InputError
 from swarmshaper.protocols import PROTOCOLS, ProtocolOptions
 from swarmshaper.registry import Registry
-from swarmshaper.tomlfile import read_toml
+from swarmshaper.tomlfile import input_error, read_toml
 
 __all__ = ["Scenario", "load_scenario", "scenario_from_dict", "FORMATIONS"]
 
@@ -198,42 +198,6 @@ class Scenario:
         return replace(self, protocol=protocol, raw=dict(self.raw, protocol=protocol))
 
 
-def _loc(loc: tuple[Any, ...]) -> str:
-    out = ""
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        else:
-            out += ("." if out else "") + str(part)
-    return out or "(top level)"
-
-
-def _fields_of(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str]:
-    for part in loc[:-1]:
-        if isinstance(part, int):
-            continue
-        info = model.model_fields.get(str(part))
-        ann = getattr(info, "annotation", None) if info else None
-        if isinstance(ann, type) and issubclass(ann, BaseModel):
-            model = ann
-        else:
-            return []
-    return list(model.model_fields)
-
-
-def _validation_error(err: ValidationError) -> InputError:
-    e = err.errors()[0]
-    loc = tuple(e["loc"])
-    if e["type"] == "extra_forbidden":
-        name = str(loc[-1])
-        hint = suggest(name, _fields_of(ScenarioModel, loc))
-        return InputError(_loc(loc), f"unknown key{hint}")
-    if e["type"] == "missing":
-        return InputError(_loc(loc), "required key is missing")
-    msg = e["msg"].removeprefix("Value error, ")
-    return InputError(_loc(loc), msg[0].lower() + msg[1:])
-
-
 def _build_formation(
     f: FormationModel, n_robots: int | None, R: float, rng: np.random.Generator, base: Path
 ) -> np.ndarray:
@@ -283,7 +247,7 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
     try:
         m = ScenarioModel.model_validate(data)
     except ValidationError as err:
-        raise _validation_error(err) from None
+        raise input_error(err, ScenarioModel) from None
     proto_cls = PROTOCOLS.get(m.protocol)
     STOP_RULES.get(m.stop.rule)
     act = m.activation_probability

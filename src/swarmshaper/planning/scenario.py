@@ -37,7 +37,7 @@ from swarmshaper.errors import InputError
 from swarmshaper.planning.api import validate_discs, validate_point
 from swarmshaper.planning.follow import FollowParams
 from swarmshaper.planning.obstacles import discs_from_points, points_from_occupancy_image
-from swarmshaper.tomlfile import read_toml
+from swarmshaper.tomlfile import input_error, read_toml
 
 __all__ = ["PlanScenario", "load_plan_scenario", "plan_scenario_from_dict", "read_csv_columns"]
 
@@ -152,13 +152,6 @@ def read_csv_columns(path: Path, columns: tuple[str, ...], field: str) -> np.nda
     return arr
 
 
-def _loc(loc: tuple[Any, ...]) -> str:
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else ("." if out else "") + str(part)
-    return out or "(top level)"
-
-
 def plan_scenario_from_dict(
     data: dict[str, Any], *, file: str | None = None, base_dir: Path | None = None
 ) -> PlanScenario:
@@ -173,14 +166,7 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> PlanScenario
     try:
         m = PlanModel.model_validate(data)
     except ValidationError as err:
-        e = err.errors()[0]
-        where = _loc(tuple(e["loc"]))
-        if e["type"] == "extra_forbidden":
-            raise InputError(where, "unknown key") from None
-        if e["type"] == "missing":
-            raise InputError(where, "required key is missing") from None
-        msg = e["msg"].removeprefix("Value error, ")
-        raise InputError(where, msg[0].lower() + msg[1:]) from None
+        raise input_error(err, PlanModel) from None
     start = validate_point(m.start, "start")
     goal = validate_point(m.goal, "goal")
     if not math.isfinite(m.robot_radius):
