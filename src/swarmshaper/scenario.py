@@ -10,7 +10,7 @@ problem.  The keys are documented in ``docs/scenarios.md``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -192,10 +192,6 @@ class Scenario:
         data = dict(self.raw, seed=int(seed))
         return scenario_from_dict(data, file=self.source, base_dir=Path(self.base_dir))
 
-    def with_protocol(self, protocol: str) -> Scenario:
-        """The same scenario run by another protocol."""
-        PROTOCOLS.get(protocol)
-        return replace(self, protocol=protocol, raw=dict(self.raw, protocol=protocol))
 
 
 def _build_formation(
