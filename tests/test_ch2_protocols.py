@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from swarmshaper.engine.localview import LocalView
-from swarmshaper.protocols import PROTOCOLS, ProtocolOptions
+from swarmshaper.protocols import PROTOCOLS
 from swarmshaper.protocols.ch2_common import Ch2Memory
 from swarmshaper.protocols.ch2_conflict import locate_conflict, resolve_conflict
 from swarmshaper.protocols.ch2_initialisation import initial_mapping
@@ -14,16 +14,15 @@ from swarmshaper.protocols.ch2_most_neighbour import misalignment, most_neighbou
 
 # a small map: a row of points 10 m apart, plus one above
 D = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [30.0, 0.0], [10.0, 10.0]])
-OPTS = ProtocolOptions(sensing_range=20.0, control_range=12.0)
+
+
+def brain(name, R=20.0, r=12.0, **options):
+    return PROTOCOLS.get(name).build(D, sensing_range=R, control_range=r, **options)
 
 
 def view(own_id, own_point, disp, ids, pts):
-    return LocalView(
-        own_id=own_id,
-        own_point=own_point,
-        displacements=np.asarray(disp, float).reshape(-1, 2),
-        neighbour_ids=np.asarray(ids),
-        neighbour_points=np.asarray(pts),
+    return LocalView.make(
+        disp, own_id=own_id, own_claim=own_point, neighbour_ids=ids, messages=pts
     )
 
 
@@ -53,7 +52,7 @@ def test_locate_conflict_no_conflict_or_no_reference():
 
 
 def test_resolved_conflict_moves_to_free_point_near_neighbours():
-    prot = PROTOCOLS.get("ch2-conflict")(D, OPTS)
+    prot = brain("ch2-conflict")
     # robot 0 loses d1 to robot 1; robot 2 holds d0; free points near d0 within r=12: d1 (held)
     # and d4 (10,10) at distance 14.1 > 12 -> only points within r of d0 are d1; so also hear d2
     v = view(0, 1, [[3.0, 4.0], [-7.0, 4.0], [13.0, 4.0]], [1, 2, 3], [1, 0, 2])
@@ -67,7 +66,7 @@ def test_resolved_conflict_moves_to_free_point_near_neighbours():
 
 
 def test_memory_prevents_return():
-    prot = PROTOCOLS.get("ch2-conflict")(D, ProtocolOptions(20.0, 25.0))
+    prot = brain("ch2-conflict", r=25.0)
     v = view(0, 1, [[3.0, 4.0], [-7.0, 4.0]], [1, 2], [1, 0])
     # without memory the best point for a robot 10 m right of... compute the unconstrained best
     free = resolve_conflict(v, D, {0, 1}, 25.0)
@@ -79,13 +78,13 @@ def test_memory_prevents_return():
 
 
 def test_memory_exhausted_reset_and_counted():
-    prot = PROTOCOLS.get("ch2-conflict")(D, OPTS)
+    prot = brain("ch2-conflict")
     v = view(0, 1, [[3.0, 4.0], [-7.0, 4.0], [13.0, 4.0]], [1, 2, 3], [1, 0, 2])
     mem = Ch2Memory(points={0, 1, 2, 3, 4})
     dec = prot.decide(v, mem)
     assert dec.memory_exhausted and mem.exhausted == 1
     assert dec.point == 3  # after the reset only the currently held points are remembered
-    stay = PROTOCOLS.get("ch2-conflict")(D, ProtocolOptions(20.0, 12.0, on_memory_exhausted="stay"))
+    stay = brain("ch2-conflict", on_memory_exhausted="stay")
     mem = Ch2Memory(points={0, 1, 2, 3, 4})
     dec = stay.decide(v, mem)
     assert dec.point is None and dec.memory_exhausted
@@ -104,7 +103,7 @@ def test_most_neighbour_choice():
     # at d4 (10,10): d1 holder (dist 10): |(-0.5, 0) - (0, 10)| = sqrt(0.25 + 100)
     assert T[0] == pytest.approx(10.5)
     assert T[1] == pytest.approx(np.hypot(0.5, 10.0))
-    prot = PROTOCOLS.get("ch2-most-neighbour")(D, OPTS)
+    prot = brain("ch2-most-neighbour")
     mem = Ch2Memory(points={1})
     dec = prot.decide(v, mem)
     assert dec.point == 4  # smaller misalignment among the most-neighbour points

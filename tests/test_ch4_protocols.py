@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 
 from swarmshaper.engine.localview import LocalView
-from swarmshaper.engine.sensing import SensingParams, sense
+from swarmshaper.build import make_brain
+from swarmshaper.engine.sensors.neighbours import SensingParams, sense
 from swarmshaper.engine.tracking import Tracker
 from swarmshaper.experiments.ch4 import THESIS, mapping_evidence, team, thesis_scenario
-from swarmshaper.protocols import PROTOCOLS
 from swarmshaper.protocols.ch4_arbitrary import Ch4Memory, centred_fit, unit_edge_control
 from swarmshaper.runner import run
 
 
 def test_tracker_labels_persist_and_are_per_observer():
-    tr = Tracker(3)
+    tr = Tracker()
     x = np.array([[0.0, 0.0], [1.0, 0.0], [5.0, 0.0]])
     a = tr.labels(sense(x, SensingParams(2.0)))
     b = tr.labels(sense(x, SensingParams(2.0)))
@@ -50,7 +50,7 @@ def test_centred_fit_recovers_translated_formation():
 @pytest.mark.parametrize("protocol", ["ch4-arbitrary", "ch4-arbitrary-plus"])
 def test_decision_ignores_robots_out_of_range(protocol):
     sc = thesis_scenario(2, protocol)
-    prot = PROTOCOLS.get(protocol)(sc.formation, sc.protocol_options)
+    prot = make_brain(sc)
     start, _ = team(2)
     x = np.vstack([np.asarray(start, float), [[0.0, 0.0]]])
     decisions = []
@@ -58,7 +58,7 @@ def test_decision_ignores_robots_out_of_range(protocol):
         x[-1] = far
         links = sense(x, SensingParams(35.0))
         a, b = links.offsets[0], links.offsets[1]
-        v = LocalView(0, -1, links.displacement[a:b], np.arange(b - a), np.full(b - a, -1))
+        v = LocalView.make(links.displacement[a:b])
         mem = Ch4Memory()
         dec = prot.decide(v, mem)
         decisions.append((dec.point, mem.labels.tolist(), np.round(mem.desired, 9).tolist()))

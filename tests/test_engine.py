@@ -8,7 +8,8 @@ import pytest
 from swarmshaper.engine.comms import Channel, CommsParams
 from swarmshaper.engine.localview import LocalView
 from swarmshaper.engine.recorder import Recording
-from swarmshaper.engine.sensing import SensingParams, sense
+from swarmshaper.build import make_brain
+from swarmshaper.engine.sensors.neighbours import SensingParams, sense
 from swarmshaper.experiments.ch2 import thesis_scenario
 from swarmshaper.protocols import PROTOCOLS
 from swarmshaper.runner import run
@@ -39,19 +40,20 @@ def test_sensing_noise_is_seeded():
 def test_channel_delay_and_loss():
     x = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
     links = sense(x, SensingParams(1.5))
-    ch = Channel(CommsParams(delay=1), 1.5, 3)
+    uid = np.arange(3)
+    ch = Channel(CommsParams(delay=1), 1.5)
     rng = np.random.default_rng(0)
-    ch.broadcast(np.array([5, 6, 7]))
-    ids, pts = ch.receive(links, rng)
+    ch.broadcast(uid, np.array([5, 6, 7]))
+    ids, pts = ch.receive(links, uid, rng)
     assert (pts == -1).all()  # one step late: nothing yet
-    ch.broadcast(np.array([1, 2, 3]))
-    ids, pts = ch.receive(links, rng)
+    ch.broadcast(uid, np.array([1, 2, 3]))
+    ids, pts = ch.receive(links, uid, rng)
     np.testing.assert_array_equal(pts, np.array([5, 6, 7])[links.target])
-    lossy = Channel(CommsParams(loss=0.5), 1.5, 3)
+    lossy = Channel(CommsParams(loss=0.5), 1.5)
     got = []
     for _ in range(200):
-        lossy.broadcast(np.array([0, 1, 2]))
-        got.append(lossy.receive(links, rng)[1])
+        lossy.broadcast(uid, np.array([0, 1, 2]))
+        got.append(lossy.receive(links, uid, rng)[1])
     got = np.array(got)
     # once heard, a value is kept while the neighbour stays sensed
     first = np.argmax(got >= 0, axis=0)
@@ -62,19 +64,30 @@ def test_channel_delay_and_loss():
 def test_comms_range_shorter_than_sensing():
     x = np.array([[0.0, 0.0], [3.0, 0.0]])
     links = sense(x, SensingParams(5.0))
-    ch = Channel(CommsParams(range=2.0), 5.0, 2)
-    ch.broadcast(np.array([0, 1]))
-    _, pts = ch.receive(links, np.random.default_rng(0))
+    ch = Channel(CommsParams(range=2.0), 5.0)
+    ch.broadcast(np.arange(2), np.array([0, 1]))
+    _, pts = ch.receive(links, np.arange(2), np.random.default_rng(0))
     assert (pts == -1).all()
 
 
 def test_local_view_holds_no_global_data():
     names = {f.name for f in dataclasses.fields(LocalView)}
-    assert names == {"own_id", "own_point", "displacements", "neighbour_ids", "neighbour_points"}
-    v = LocalView(0, 0, np.zeros((0, 2)), np.zeros(0, int), np.zeros(0, int))
+    assert names == {
+        "own_id",
+        "own_claim",
+        "displacements",
+        "neighbour_ids",
+        "messages",
+        "neighbour_roles",
+        "heading",
+        "wheels",
+        "leaders",
+        "borders",
+    }
+    v = LocalView.make(np.zeros((0, 2)), own_claim=0)
     assert not hasattr(v, "__dict__")  # slots: nothing else can be attached
     with pytest.raises(dataclasses.FrozenInstanceError):
-        v.own_point = 3
+        v.own_claim = 3
 
 
 def _metrics_without_wall(m):
@@ -82,10 +95,11 @@ def _metrics_without_wall(m):
 
 
 def _scenario_for(protocol: str, seed: int):
-    if PROTOCOLS.get(protocol).fixed_size_formation:
+    if PROTOCOLS.get(protocol).fixed_team and protocol != "centralised":
         from swarmshaper.experiments.ch4 import thesis_scenario as ch4_scenario
 
-        return ch4_scenario(2, protocol, activation_probability=0.3, seed=seed)
+        p = 0.3 if protocol != "ch4-arbitrary" else None
+        return ch4_scenario(2, protocol, activation_probability=p, seed=seed)
     return thesis_scenario(protocol, seed=seed)
 
 
@@ -126,7 +140,7 @@ def test_translation_invariance(protocol):
 
 def test_decision_ignores_robots_out_of_range(thesis_map):
     """Moving a robot outside robot 0's range changes nothing robot 0 decides from."""
-    prot = PROTOCOLS.get("ch2-conflict")(thesis_map, thesis_scenario().protocol_options)
+    prot = make_brain(thesis_scenario())
     x = np.array([[0.0, 0.0], [5.0, 1.0], [-6.0, 8.0], [60.0, 60.0]])
     pts = np.array([4, 4, 2, 6])
     decisions, sizes = [], []
@@ -134,8 +148,13 @@ def test_decision_ignores_robots_out_of_range(thesis_map):
         x[3] = far
         links = sense(x, SensingParams(20.0))
         a, b = links.offsets[0], links.offsets[1]
-        v = LocalView(0, 4, links.displacement[a:b], links.target[a:b], pts[links.target[a:b]])
-        decisions.append((prot.initialise(v), prot.decide(v, prot.init_memory(v))))
+        v = LocalView.make(
+            links.displacement[a:b],
+            own_claim=4,
+            neighbour_ids=links.target[a:b],
+            messages=pts[links.target[a:b]],
+        )
+        decisions.append((prot.arrive(v), prot.decide(v, prot.init_memory(v))))
         sizes.append(v.k)
     assert sizes == [2, 2, 3]  # robot 3 is sensed only in the last placement
     assert decisions[0] == decisions[1]  # out of range, wherever it is, it changes nothing

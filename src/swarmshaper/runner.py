@@ -1,4 +1,9 @@
-"""Scenario -> run -> result: the Python API behind ``swarmshaper simulate``."""
+"""Scenario -> run -> result: the Python API behind ``swarmshaper simulate``.
+
+A thin driver of the stepper: :func:`run` builds the
+:class:`~swarmshaper.engine.simulation.Simulation` of a scenario, steps it to
+the end and summarises the run.
+"""
 
 from __future__ import annotations
 
@@ -9,14 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from swarmshaper import formations as fm
 from swarmshaper.analysis.metrics import run_metrics
+from swarmshaper.build import build_simulation, seeds, start_positions
 from swarmshaper.engine.recorder import Recording
-from swarmshaper.engine.simulation import simulate
-from swarmshaper.protocols import PROTOCOLS
 from swarmshaper.scenario import Scenario, load_scenario
 
-__all__ = ["RunResult", "run", "run_file", "start_positions", "JSON_KEYS"]
+__all__ = ["RunResult", "run", "run_file", "start_positions", "seeds", "JSON_KEYS"]
 
 #: the keys ``simulate --json`` always prints
 JSON_KEYS = (
@@ -40,6 +43,12 @@ JSON_KEYS = (
     "protocol_activations",
     "remaps",
     "wall_time_s",
+    "n_robots_start",
+    "n_robots_end",
+    "events_applied",
+    "dynamics",
+    "safety_interventions",
+    "reference_method",
 )
 
 
@@ -54,7 +63,7 @@ class RunResult:
     recording
         Trajectories, decisions and events.
     start
-        ``(n, 2)`` start positions.
+        ``(n, 2)`` start positions of the starting team.
     """
 
     metrics: dict[str, Any]
@@ -76,35 +85,14 @@ class RunResult:
         return paths
 
 
-def seeds(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
-    """Generators for the start and for the run, spawned from ``seed``.
-
-    The formation's generator is the first child of ``SeedSequence(seed)``
-    (see :mod:`swarmshaper.scenario`); these are the second and third.
-    """
-    children = np.random.SeedSequence(seed).spawn(3)
-    return np.random.default_rng(children[1]), np.random.default_rng(children[2])
-
-
-def start_positions(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
-    """The scenario's explicit start, or a random start connected under R."""
-    if scenario.start is not None:
-        return np.array(scenario.start, dtype=float)
-    return fm.random_connected_points(
-        scenario.n_robots,
-        region=scenario.region,
-        connect_range=scenario.sensing.range,
-        rng=rng,
-        min_spacing=scenario.min_spacing,
-        max_tries=scenario.max_tries,
-    )
+Progress = Callable[[str, float, float], None]
 
 
 def run(
     scenario: Scenario,
     *,
     seed: int | None = None,
-    progress: Callable[[float], None] | None = None,
+    progress: Progress | None = None,
 ) -> RunResult:
     """Run a scenario once.
 
@@ -115,7 +103,8 @@ def run(
     seed
         Overrides the scenario's seed.
     progress
-        Called with the simulated time now and then.
+        Called as ``progress(phase, done, total)`` now and then, with phase
+        ``"init"`` (robots initialised) or ``"run"`` (simulated seconds).
 
     Returns
     -------
@@ -123,33 +112,28 @@ def run(
     """
     if seed is not None and seed != scenario.seed:
         scenario = scenario.with_seed(seed)
-    start_rng, run_rng = seeds(scenario.seed)
-    start = start_positions(scenario, start_rng)
-    protocol = PROTOCOLS.get(scenario.protocol)(scenario.formation, scenario.protocol_options)
-    meta = {"scenario": scenario.name, "protocol": scenario.protocol, "seed": scenario.seed}
-    out = simulate(
-        start,
-        protocol,
-        sensing=scenario.sensing,
-        comms=scenario.comms,
-        engine=scenario.engine,
-        stop=scenario.stop,
-        rng=run_rng,
-        meta=meta,
-        progress=progress,
-    )
-    mon = out.monitor
+    sim = build_simulation(scenario)
+    sim.reset(progress)
+    out = sim.run(progress)
+    x = out.extra
+    assign = out.measures.get("assignment")
     extra = run_metrics(
-        start=start,
-        final_positions=out.extra["final_positions"],
-        final_points=out.extra["final_points"],
+        start=x["start_positions"],
+        final_positions=x["final_positions"],
+        final_points=x["final_points"],
         D=scenario.formation,
-        path_lengths=mon.path_length,
+        path_lengths=x["path_lengths"],
         R=scenario.sensing.range,
-        r=scenario.protocol_options.control_range,
+        r=scenario.control_range,
         tolerance=scenario.stop.tolerance,
     )
-    converged = bool(extra["one_to_one"] and extra["formation_error"] <= scenario.stop.tolerance)
+    ferr = extra["formation_error"]
+    converged = bool(
+        extra["one_to_one"] and ferr is not None and ferr <= scenario.stop.tolerance
+    )
+    summ: dict[str, Any] = {}
+    for m in out.measures.values():
+        summ.update(m.summary())
     metrics: dict[str, Any] = {
         "scenario": scenario.name,
         "protocol": scenario.protocol,
@@ -157,30 +141,39 @@ def run(
         "n_robots": scenario.n_robots,
         "converged": converged,
         "one_to_one": extra["one_to_one"],
-        "formation_error": extra["formation_error"],
+        "formation_error": ferr,
         "shape_error": extra["shape_error"],
-        "t_m": _round(mon.t_m),
-        "t_s": _round(mon.t_s),
-        "t_converged": _round(mon.t_converged),
+        "t_m": _round(assign.t_m if assign else None),
+        "t_s": _round(assign.t_s if assign else None),
+        "t_converged": _round(assign.t_converged if assign else None),
         "sim_time": _round(out.sim_time),
         "steps": out.steps,
         "total_path_length": extra["total_path_length"],
         "reference_path_length": extra["reference_path_length"],
         "path_ratio": extra["path_ratio"],
-        "min_pair_distance": mon.min_pair_distance,
-        "connected_throughout": bool(mon.connected_throughout),
+        "min_pair_distance": summ["min_pair_distance"],
+        "connected_throughout": summ["connected_throughout"],
         "protocol_activations": out.activations,
         "remaps": out.remaps,
         "memory_exhausted": out.memory_exhausted,
-        "valid_activations": out.extra["valid_activations"],
+        "valid_activations": x["valid_activations"],
         "outcome": extra["outcome"],
         "final_connectivity": extra["final_connectivity"],
         "theorem_2_3_3": extra["theorem_2_3_3"],
-        "final_mapping": [int(p) + 1 for p in out.extra["final_points"]],
+        "final_mapping": [int(p) + 1 for p in x["final_points"]],
+        "n_robots_start": out.n_robots_start,
+        "n_robots_end": int(x["final_uids"].size),
+        "events_applied": out.events_applied,
+        "dynamics": sim.dynamics.describe(),
+        "safety_interventions": out.safety_interventions,
+        "reference_method": extra["reference_method"],
         "wall_time_s": out.wall_time_s,
     }
-    out.recording.meta.update(start=start.tolist())
-    return RunResult(metrics=metrics, recording=out.recording, start=start)
+    for key in ("min_body_gap", "collision_steps"):
+        if key in summ:
+            metrics[key] = summ[key]
+    out.recording.meta.update(start=sim.start.tolist())
+    return RunResult(metrics=metrics, recording=out.recording, start=sim.start)
 
 
 def _round(t: float | None) -> float | None:

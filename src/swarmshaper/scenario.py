@@ -1,10 +1,14 @@
 """Scenario files: TOML -> validated, frozen parameters.
 
-A scenario is parsed with :mod:`tomllib`, validated by pydantic models that
-reject unknown keys, and resolved into a frozen :class:`Scenario` holding
-plain parameter dataclasses and arrays.  Every problem is raised as one
-:class:`~swarmshaper.errors.InputError` naming the file, the field and the
-problem.  The keys are documented in ``docs/scenarios.md``.
+A scenario is parsed with :mod:`tomllib`, validated by strict pydantic models
+that reject unknown keys and never coerce (``"20"`` is not a number, ``true``
+is not ``1``), and resolved into a frozen :class:`Scenario` holding plain
+parameter dataclasses and arrays.  Each plug-in (protocol, dynamics model,
+command adapter, safety stage) validates its own table with its own options
+model, so this module knows no plug-in by name.  Every problem is raised as
+one :class:`~swarmshaper.errors.InputError` naming the file, the field and the
+problem.  Sizes a run could never finish or hold are refused up front
+(``[limits]``).  The keys are documented in ``docs/scenarios.md``.
 """
 
 from __future__ import annotations
@@ -12,111 +16,142 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import Field, ValidationError
 
 from swarmshaper import formations as fm
+from swarmshaper.engine.adapters import ADAPTERS
 from swarmshaper.engine.comms import CommsParams
-from swarmshaper.engine.sensing import SensingParams
+from swarmshaper.engine.dynamics import DYNAMICS
+from swarmshaper.engine.events import Join, Leave, TeamEvent
+from swarmshaper.engine.safety import SAFETY
+from swarmshaper.engine.sensors import SENSORS
+from swarmshaper.engine.sensors.neighbours import SensingParams
 from swarmshaper.engine.simulation import EngineParams
 from swarmshaper.engine.stop import STOP_RULES, StopParams
 from swarmshaper.errors import InputError
-from swarmshaper.protocols import PROTOCOLS, ProtocolOptions
+from swarmshaper.options import Finite, NonNegative, Positive, StrictModel, validate_options
+from swarmshaper.protocols import PROTOCOLS
 from swarmshaper.registry import Registry
 from swarmshaper.tomlfile import input_error, read_toml
 
-__all__ = ["Scenario", "load_scenario", "scenario_from_dict", "FORMATIONS"]
+__all__ = [
+    "FORMATIONS",
+    "Limits",
+    "PluginSpec",
+    "Scenario",
+    "load_scenario",
+    "scenario_from_dict",
+]
+
+Point = Annotated[list[Finite], Field(min_length=2, max_length=2)]
+Bounds = Annotated[list[Finite], Field(min_length=4, max_length=4)]
 
 
-def _finite(v: float | None) -> float | None:
-    if v is not None and not math.isfinite(v):
-        raise ValueError("must be finite")
-    return v
+class SensingModel(StrictModel):
+    range: Positive = 20.0
+    noise_std: NonNegative = 0.0
+    extra: list[str] = []
 
 
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
-
-
-class SensingModel(_Model):
-    range: float = Field(20.0, gt=0)
-    noise_std: float = Field(0.0, ge=0)
-    _f = field_validator("range", "noise_std")(_finite)
-
-
-class CommsModel(_Model):
-    range: float | None = Field(None, gt=0)
+class CommsModel(StrictModel):
+    range: Positive | None = None
     loss: float = Field(0.0, ge=0, lt=1)
     delay: int = Field(0, ge=0)
-    _f = field_validator("range", "loss")(_finite)
 
 
-class ControlModel(_Model):
-    range: float = Field(18.0, gt=0)
+class ControlModel(StrictModel):
+    range: Positive = 18.0
     dt: float = Field(0.01, gt=0, le=1.0)
     schedule: Literal["sequential", "synchronous"] = "sequential"
-    _f = field_validator("range", "dt")(_finite)
 
 
-class FormationModel(_Model):
-    points: list[tuple[float, float]] | None = None
+class FormationModel(StrictModel):
+    points: list[Point] | None = None
     shape: str | None = None
     n: int | None = Field(None, ge=1)
-    spacing: float = Field(10.0, gt=0)
-    radius: float | None = Field(None, gt=0)
+    spacing: Positive = 10.0
+    radius: Positive | None = None
     image: str | None = None
-    width: float | None = Field(None, gt=0)
+    width: Positive | None = None
     threshold: float = Field(0.5, gt=0, lt=1)
     invert: bool = False
-    connect_range: float | None = Field(None, gt=0)
+    connect_range: Positive | None = None
     perturb: bool = False
-    _f = field_validator("spacing", "radius", "width", "connect_range")(_finite)
 
 
-class RobotsModel(_Model):
+class RobotsModel(StrictModel):
     count: int | None = Field(None, ge=1)
     init: Literal["random-connected", "positions"] | None = None
-    positions: list[tuple[float, float]] | None = None
-    region: float = Field(40.0, gt=0)
-    min_spacing: float = Field(0.0, ge=0)
-    max_tries: int = Field(1000, ge=1)
-    _f = field_validator("region", "min_spacing")(_finite)
+    positions: list[Point] | None = None
+    region: Positive = 40.0
+    min_spacing: NonNegative = 0.0
+    max_tries: int = Field(1000, ge=1, le=100_000)
+    radius: NonNegative = 0.0
+    points: list[Annotated[int, Field(ge=0)]] | None = None
 
 
-class StopModel(_Model):
+class StopModel(StrictModel):
     rule: str = "converged"
-    t_max: float = Field(60.0, gt=0)
-    tolerance: float = Field(0.1, gt=0)
-    rest_speed: float = Field(0.05, gt=0)
-    force_threshold: float = Field(10.0, gt=0)
-    _f = field_validator("t_max", "tolerance", "rest_speed", "force_threshold")(_finite)
+    t_max: Positive = 60.0
+    tolerance: Positive = 0.1
+    rest_speed: Positive = 0.05
+    force_threshold: Positive = 10.0
 
 
-class ProtocolOptionsModel(_Model):
-    on_memory_exhausted: Literal["reset", "stay"] = "reset"
-    alpha: float = Field(1.0e6, gt=0)
-    activation_probability: float | None = Field(None, gt=0, le=1)
-
-
-class RecordModel(_Model):
+class RecordModel(StrictModel):
     every: int = Field(0, ge=0)
 
 
-class ScenarioModel(_Model):
+class ArenaModel(StrictModel):
+    bounds: Bounds
+
+
+class JoinModel(StrictModel):
+    positions: list[Point] = Field(min_length=1)
+    radius: NonNegative | None = None
+    heading: Finite | None = None
+
+
+class LeaveModel(StrictModel):
+    robots: list[Annotated[int, Field(ge=0)]] | None = None
+    fraction: float | None = Field(None, gt=0, le=1)
+
+
+class EventModel(StrictModel):
+    t: NonNegative
+    join: JoinModel | None = None
+    leave: LeaveModel | None = None
+
+
+class LimitsModel(StrictModel):
+    max_steps: int = Field(10_000_000, ge=1)
+    max_robots: int = Field(200_000, ge=1)
+    max_points: int = Field(200_000, ge=1)
+    max_memory_mb: int = Field(8_192, ge=1)
+    max_delay: int = Field(10_000, ge=0)
+
+
+class ScenarioModel(StrictModel):
     name: str = "scenario"
     protocol: str
-    seed: int = Field(0, ge=0)
+    seed: int = Field(0, ge=0, lt=2**63)
     activation_probability: float | None = Field(None, gt=0, le=1)
     sensing: SensingModel = SensingModel()
     comms: CommsModel = CommsModel()
     control: ControlModel = ControlModel()
+    dynamics: dict[str, Any] = {}
     formation: FormationModel
     robots: RobotsModel = RobotsModel()
+    arena: ArenaModel | None = None
+    events: list[EventModel] = []
+    safety: list[dict[str, Any]] = []
     stop: StopModel = StopModel()
-    protocol_options: ProtocolOptionsModel = ProtocolOptionsModel()
+    protocol_options: dict[str, Any] = {}
     record: RecordModel = RecordModel()
+    limits: LimitsModel = LimitsModel()
 
 
 # --- formation builders, by the names `[formation] shape` uses ----------------------
@@ -147,6 +182,25 @@ def _random(f: FormationModel, n: int, R: float, rng: np.random.Generator) -> np
 
 
 @dataclass(frozen=True)
+class PluginSpec:
+    """A plug-in chosen by name, with its validated options."""
+
+    name: str
+    options: Any
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Bounds on what one run may need (``[limits]``); raise them in the file."""
+
+    max_steps: int = 10_000_000
+    max_robots: int = 200_000
+    max_points: int = 200_000
+    max_memory_mb: int = 8_192
+    max_delay: int = 10_000
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario, ready to run.
 
@@ -157,14 +211,34 @@ class Scenario:
     formation
         ``(m, 2)`` the objective map.
     n_robots
-        Team size.
+        Team size at the start.
     start
         ``(n, 2)`` explicit start positions, or ``None`` for a random
         connected start drawn from the seed.
     region, min_spacing, max_tries
         Random start parameters.
-    sensing, comms, engine, stop, protocol_options
+    sensing, comms, engine, stop
         Parameter dataclasses.
+    protocol_options
+        The protocol's validated options model instance.
+    control_range
+        r (m) of (2.6) and (2.17).
+    dynamics, adapter
+        The dynamics model and the command adapter (or None).
+    safety
+        The ``[[safety]]`` stages, in order.
+    events
+        Team events in time order.
+    robot_radius
+        Body radius of every robot (m).
+    initial_points
+        Each robot's initial map point, or None (brains decide on arrival).
+    arena
+        ``(xmin, ymin, xmax, ymax)`` or None.
+    sensors
+        Extra sensors by name.
+    limits
+        The size bounds in force.
     source
         The file it came from, if any.
     """
@@ -182,7 +256,17 @@ class Scenario:
     comms: CommsParams
     engine: EngineParams
     stop: StopParams
-    protocol_options: ProtocolOptions
+    protocol_options: Any
+    control_range: float = 18.0
+    dynamics: PluginSpec = PluginSpec("single-integrator", None)
+    adapter: PluginSpec | None = None
+    safety: tuple[PluginSpec, ...] = ()
+    events: tuple[TeamEvent, ...] = ()
+    robot_radius: float = 0.0
+    initial_points: np.ndarray | None = None
+    arena: tuple[float, float, float, float] | None = None
+    sensors: tuple[str, ...] = ()
+    limits: Limits = Limits()
     source: str | None = None
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
     base_dir: str = "."
@@ -193,18 +277,50 @@ class Scenario:
         return scenario_from_dict(data, file=self.source, base_dir=Path(self.base_dir))
 
 
+def _coord_limit() -> float:
+    try:
+        from swarmshaper import limits
+    except ImportError:  # pragma: no cover - transitional
+        return 1e9
+    return float(limits.COORD_LIMIT)
+
+
+def _check_coords(arr: np.ndarray, field: str) -> None:
+    """Refuse coordinates beyond the documented bound (distances would lose precision)."""
+    lim = _coord_limit()
+    if arr.size and float(np.max(np.abs(arr))) > lim:
+        k = int(np.argmax(np.abs(arr).max(axis=-1))) if arr.ndim > 1 else 0
+        raise InputError(
+            f"{field}[{k}]",
+            f"coordinate beyond the supported bound of {lim:g} m "
+            "(distances would lose the precision the geometry needs)",
+        )
+
 
 def _build_formation(
-    f: FormationModel, n_robots: int | None, R: float, rng: np.random.Generator, base: Path
+    f: FormationModel, n_robots: int | None, R: float, rng: np.random.Generator, base: Path,
+    max_points: int,
 ) -> np.ndarray:
     given = [k for k in ("points", "shape", "image") if getattr(f, k) is not None]
     if len(given) != 1:
         raise InputError("formation", "give exactly one of 'points', 'shape' or 'image'")
     if f.points is not None:
-        return fm.validate_formation(f.points, n_robots=n_robots, field="formation.points")
+        if len(f.points) > max_points:
+            raise InputError(
+                "formation.points",
+                f"{len(f.points)} points exceed the limit of {max_points} "
+                "(raise [limits] max_points)",
+            )
+        D = fm.validate_formation(f.points, n_robots=n_robots, field="formation.points")
+        _check_coords(D, "formation.points")
+        return D
     n = f.n if f.n is not None else n_robots
     if n is None:
         raise InputError("formation.n", "required with 'shape' or 'image' (or give robots.count)")
+    if n > max_points:
+        raise InputError(
+            "formation.n", f"{n} points exceed the limit of {max_points} (raise [limits] max_points)"
+        )
     if f.image is not None:
         path = Path(f.image)
         if not path.is_absolute():
@@ -218,9 +334,12 @@ def _build_formation(
             invert=f.invert,
             rng=rng,
         )
-        return fm.validate_formation(pts, n_robots=n_robots, field="formation.image")
-    builder = FORMATIONS.get(f.shape)
-    return fm.validate_formation(builder(f, n, R, rng), n_robots=n_robots, field="formation.shape")
+        D = fm.validate_formation(pts, n_robots=n_robots, field="formation.image")
+    else:
+        builder = FORMATIONS.get(f.shape)
+        D = fm.validate_formation(builder(f, n, R, rng), n_robots=n_robots, field="formation.shape")
+    _check_coords(D, "formation")
+    return D
 
 
 def scenario_from_dict(
@@ -239,30 +358,191 @@ def scenario_from_dict(
         raise e.in_file(file) if file else e from None
 
 
+def _plugin_options(registry: Registry, table: dict[str, Any], key: str, field: str) -> PluginSpec:
+    """Split ``table`` into the plug-in's name (under ``key``) and its validated options."""
+    table = dict(table)
+    name = table.pop(key, None)
+    if not isinstance(name, str):
+        raise InputError(f"{field}.{key}", "required: the name of a registered plug-in")
+    cls = registry.get(name)
+    return PluginSpec(name, validate_options(cls.Options, table, field))
+
+
+def _protocol_options(m: ScenarioModel, proto_cls: Any) -> Any:
+    opts = dict(m.protocol_options)
+    if m.activation_probability is not None:
+        if "activation_probability" in opts:
+            raise InputError(
+                "activation_probability",
+                "give it at the top level or in [protocol_options], not both",
+            )
+        if "activation_probability" not in proto_cls.Options.model_fields:
+            raise InputError(
+                "activation_probability", f"protocol '{m.protocol}' has no activation probability"
+            )
+        opts["activation_probability"] = m.activation_probability
+    return validate_options(proto_cls.Options, opts, "protocol_options")
+
+
+def _dynamics(m: ScenarioModel, proto_cls: Any) -> tuple[PluginSpec, PluginSpec | None]:
+    table = dict(m.dynamics)
+    table.setdefault("model", "single-integrator")
+    adapter_name = table.pop("adapter", "none")
+    adapter_opts = {k: table.pop(k) for k in ("lookahead",) if k in table}
+    dyn = _plugin_options(DYNAMICS, table, "model", "dynamics")
+    dyn_cls = DYNAMICS.get(dyn.name)
+    if not isinstance(adapter_name, str):
+        raise InputError("dynamics.adapter", "must be a string")
+    adapter = None
+    if adapter_name != "none":
+        adapter = PluginSpec(
+            adapter_name,
+            validate_options(ADAPTERS.get(adapter_name).Options, adapter_opts, "dynamics"),
+        )
+    elif adapter_opts:
+        raise InputError("dynamics.lookahead", "needs dynamics.adapter = \"near-identity\"")
+    if proto_cls.command == "velocity" and dyn_cls.command == "wheels" and adapter is None:
+        raise InputError(
+            "dynamics.adapter",
+            f"protocol '{m.protocol}' commands velocities but '{dyn.name}' takes wheel "
+            "speeds: set adapter = \"near-identity\" (or choose a velocity model)",
+        )
+    if proto_cls.command == "wheels" and dyn_cls.command != "wheels":
+        raise InputError(
+            "dynamics.model",
+            f"protocol '{m.protocol}' commands wheel speeds; '{dyn.name}' takes velocities "
+            "(use model = \"two-wheeled\")",
+        )
+    if adapter is not None and dyn_cls.command != "wheels":
+        raise InputError("dynamics.adapter", f"'{dyn.name}' takes velocities: no adapter needed")
+    return dyn, adapter
+
+
+def _events(
+    m: ScenarioModel, n0: int, t_max: float, fixed_team: bool, radius: float
+) -> tuple[TeamEvent, ...]:
+    out: list[TeamEvent] = []
+    if m.events and fixed_team:
+        raise InputError(
+            "events",
+            f"protocol '{m.protocol}' needs a fixed team (one robot per formation point): "
+            "robots cannot join or leave",
+        )
+    order = sorted(range(len(m.events)), key=lambda k: m.events[k].t)
+    next_uid = n0
+    gone: set[int] = set()
+    for k in order:
+        ev = m.events[k]
+        f = f"events[{k}]"
+        if ev.t > t_max:
+            raise InputError(f"{f}.t", f"{ev.t:g} s is after stop.t_max = {t_max:g} s")
+        if (ev.join is None) == (ev.leave is None):
+            raise InputError(f, "give exactly one of 'join' or 'leave'")
+        if ev.join is not None:
+            pos = np.asarray(ev.join.positions, dtype=float)
+            _check_coords(pos, f"{f}.join.positions")
+            r = radius if ev.join.radius is None else ev.join.radius
+            if r > 0 and pos.shape[0] > 1:
+                d = np.hypot(*(pos[:, None] - pos[None]).transpose(2, 0, 1))
+                np.fill_diagonal(d, np.inf)
+                i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+                if d[i, j] < 2 * r:
+                    raise InputError(
+                        f"{f}.join.positions[{max(i, j)}]",
+                        f"lies on another joining robot ({d[i, j]:.3g} m apart, bodies need "
+                        f"{2 * r:.3g} m)",
+                    )
+            out.append(Join(ev.t, pos, ev.join.radius, ev.join.heading))
+            next_uid += pos.shape[0]
+            continue
+        lv = ev.leave
+        assert lv is not None
+        if (lv.robots is None) == (lv.fraction is None):
+            raise InputError(f"{f}.leave", "give exactly one of 'robots' or 'fraction'")
+        if lv.robots is not None:
+            if not lv.robots:
+                raise InputError(f"{f}.leave.robots", "must name at least one robot")
+            for j, u in enumerate(lv.robots):
+                if u >= next_uid:
+                    raise InputError(
+                        f"{f}.leave.robots[{j}]",
+                        f"robot {u} does not exist at t = {ev.t:g} s (robots 0..{next_uid - 1})",
+                    )
+                if u in gone:
+                    raise InputError(f"{f}.leave.robots[{j}]", f"robot {u} has already left")
+                gone.add(u)
+            out.append(Leave(ev.t, tuple(sorted(set(lv.robots)))))
+        else:
+            out.append(Leave(ev.t, (), float(lv.fraction)))
+    return tuple(out)
+
+
+def _check_sizes(m: ScenarioModel, lim: Limits, n: int, n_joins: int, dt: float) -> None:
+    """Refuse runs that could never finish or fit, naming the limit and how to raise it."""
+    steps = m.stop.t_max / dt
+    if steps > lim.max_steps:
+        raise InputError(
+            "stop.t_max",
+            f"{m.stop.t_max:g} s at dt = {dt:g} s is {steps:.3g} steps, above the limit of "
+            f"{lim.max_steps} (raise [limits] max_steps, or a larger control.dt)",
+        )
+    total = n + n_joins
+    if total > lim.max_robots:
+        raise InputError(
+            "robots.count",
+            f"{total} robots exceed the limit of {lim.max_robots} (raise [limits] max_robots)",
+        )
+    if m.comms.delay > lim.max_delay:
+        raise InputError(
+            "comms.delay",
+            f"{m.comms.delay} steps exceed the limit of {lim.max_delay} (raise [limits] max_delay)",
+        )
+    every = m.record.every or max(1, n // 50)
+    samples = steps / every + 2
+    mb = (samples * total * 56 + steps * 12 * 8 + (m.comms.delay + 1) * total * 16) / 2**20
+    if mb > lim.max_memory_mb:
+        raise InputError(
+            "record.every",
+            f"the recording would need about {mb:,.0f} MB, above the limit of "
+            f"{lim.max_memory_mb} MB (sample less often with a larger record.every, "
+            "shorten stop.t_max, or raise [limits] max_memory_mb)",
+        )
+
+
 def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
     try:
         m = ScenarioModel.model_validate(data)
     except ValidationError as err:
         raise input_error(err, ScenarioModel) from None
+    lim = Limits(**m.limits.model_dump())
     proto_cls = PROTOCOLS.get(m.protocol)
     STOP_RULES.get(m.stop.rule)
-    act = m.activation_probability
-    if act is not None and m.protocol_options.activation_probability is not None:
-        raise InputError(
-            "activation_probability", "give it at the top level or in [protocol_options], not both"
-        )
-    act = act if act is not None else m.protocol_options.activation_probability
-    if m.protocol == "ch4-probabilistic" and act is None:
-        raise InputError("activation_probability", "required by protocol 'ch4-probabilistic'")
+    for k, name in enumerate(m.sensing.extra):
+        try:
+            SENSORS.get(name)
+        except InputError as e:
+            raise InputError(f"sensing.extra[{k}]", e.problem) from None
+    popts = _protocol_options(m, proto_cls)
+    dyn, adapter = _dynamics(m, proto_cls)
+    dyn_obj = DYNAMICS.get(dyn.name)(dyn.options)
+    dt = dyn_obj.step_period(m.control.dt)
+    safety = tuple(
+        _plugin_options(SAFETY, t, "stage", f"safety[{k}]") for k, t in enumerate(m.safety)
+    )
     seq = np.random.SeedSequence(m.seed)
     f_rng = np.random.default_rng(seq.spawn(1)[0])
     r = m.robots
     n_robots = r.count
     if r.positions is not None and n_robots is None:
         n_robots = len(r.positions)
-    D = _build_formation(m.formation, n_robots, m.sensing.range, f_rng, base)
+    if n_robots is not None and n_robots > lim.max_robots:
+        raise InputError(
+            "robots.count",
+            f"{n_robots} robots exceed the limit of {lim.max_robots} (raise [limits] max_robots)",
+        )
+    D = _build_formation(m.formation, n_robots, m.sensing.range, f_rng, base, lim.max_points)
     n = n_robots if n_robots is not None else D.shape[0]
-    if proto_cls.fixed_size_formation:
+    if proto_cls.fixed_team and proto_cls.claims == "map point" and not proto_cls.omniscient:
         from swarmshaper.protocols.ch4_groups import check_assumption_4_3_1, perturb_formation
 
         if n != D.shape[0]:
@@ -290,10 +570,34 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
             raise InputError(
                 "robots.positions", f"has {start.shape[0]} positions but the team has {n} robots"
             )
-        if not np.isfinite(start).all():
-            raise InputError("robots.positions", "positions must be finite")
+        _check_coords(start, "robots.positions")
     elif r.positions is not None:
         raise InputError("robots.positions", "given but robots.init is 'random-connected'")
+    points = None
+    if r.points is not None:
+        points = np.asarray(r.points, dtype=np.int64)
+        if points.shape[0] != n:
+            raise InputError("robots.points", f"has {points.shape[0]} entries for {n} robots")
+        if points.size and points.max() >= D.shape[0]:
+            k = int(np.argmax(points))
+            raise InputError(f"robots.points[{k}]", f"no formation point {int(points[k])}")
+        if proto_cls.claims != "map point":
+            raise InputError("robots.points", f"protocol '{m.protocol}' claims no map points")
+    t_max = m.stop.t_max
+    events = _events(m, n, t_max, proto_cls.fixed_team, r.radius)
+    n_joins = sum(e.positions.shape[0] for e in events if isinstance(e, Join))
+    _check_sizes(m, lim, n, n_joins, dt)
+    arena = None
+    if m.arena is not None:
+        b = m.arena.bounds
+        if not (b[0] < b[2] and b[1] < b[3]):
+            raise InputError("arena.bounds", "must be [xmin, ymin, xmax, ymax] with min < max")
+        _check_coords(np.asarray(b), "arena.bounds")
+        arena = (b[0], b[1], b[2], b[3])
+    if "borders" in m.sensing.extra and arena is None:
+        raise InputError("sensing.extra", "the borders sensor needs [arena] bounds")
+    if not math.isfinite(m.sensing.range):
+        raise InputError("sensing.range", "must be finite")
     return Scenario(
         name=m.name,
         protocol=m.protocol,
@@ -316,13 +620,17 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
             rest_speed=m.stop.rest_speed,
             force_threshold=m.stop.force_threshold,
         ),
-        protocol_options=ProtocolOptions(
-            sensing_range=m.sensing.range,
-            control_range=m.control.range,
-            alpha=m.protocol_options.alpha,
-            on_memory_exhausted=m.protocol_options.on_memory_exhausted,
-            extra={} if act is None else {"activation_probability": act},
-        ),
+        protocol_options=popts,
+        control_range=float(m.control.range),
+        dynamics=dyn,
+        adapter=adapter,
+        safety=safety,
+        events=events,
+        robot_radius=float(r.radius),
+        initial_points=points,
+        arena=arena,
+        sensors=tuple(m.sensing.extra),
+        limits=lim,
         source=file,
         raw=dict(data),
         base_dir=str(base),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swarmshaper.engine.two_wheeled import (
+from swarmshaper.engine.dynamics.two_wheeled import (
     arc_radius,
     deviation_angle,
     rotation_matrix,

@@ -12,8 +12,8 @@ import math
 import numpy as np
 
 from swarmshaper.analysis.reference import best_fit_assignment
-from swarmshaper.engine.monitor import is_connected
-from swarmshaper.engine.sensing import pairs_within
+from swarmshaper.engine.sensors.neighbours import pairs_within
+from swarmshaper.measures.connectivity import is_connected
 
 __all__ = ["link_connectivity", "mapping_energy", "theorem_2_3_3"]
 

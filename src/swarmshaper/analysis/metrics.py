@@ -8,7 +8,7 @@ import numpy as np
 
 from swarmshaper.analysis.connectivity import link_connectivity, theorem_2_3_3
 from swarmshaper.analysis.reference import best_fit_assignment, centralised_reference
-from swarmshaper.engine.monitor import formation_error
+from swarmshaper.measures.assignment import formation_error
 
 __all__ = ["run_metrics", "diagnose"]
 
@@ -61,27 +61,46 @@ def run_metrics(
 ) -> dict[str, Any]:
     """Metrics of one run that need the whole world.
 
+    The robots are those alive at the end; ``start`` holds where each of them
+    started (its join position for a robot that joined), ``path_lengths``
+    what each travelled, so the centralised reference is the optimum for the
+    final team from those starts.
+
     Returns
     -------
     dict
         ``one_to_one, formation_error, shape_error, total_path_length,
-        reference_path_length, path_ratio, final_connectivity, theorem_2_3_3,
-        outcome``.
+        reference_path_length, path_ratio, reference_method,
+        final_connectivity, theorem_2_3_3, outcome``.
     """
     n = start.shape[0]
+    total = float(path_lengths.sum())
+    if n == 0:
+        return {
+            "one_to_one": False,
+            "formation_error": None,
+            "shape_error": None,
+            "total_path_length": total,
+            "reference_path_length": None,
+            "path_ratio": None,
+            "reference_method": None,
+            "final_connectivity": None,
+            "theorem_2_3_3": None,
+            "outcome": "no-robots",
+        }
     one_to_one = bool(np.unique(final_points).size == n and (final_points >= 0).all())
     ferr = formation_error(final_positions, final_points, D)
-    shape = best_fit_assignment(final_positions, D).rms
+    fit = best_fit_assignment(final_positions, D)
     ref = centralised_reference(start, D)
-    total = float(path_lengths.sum())
     ratio = total / ref.total_length if ref.total_length > 0 else None
     return {
         "one_to_one": one_to_one,
         "formation_error": ferr,
-        "shape_error": float(shape),
+        "shape_error": float(fit.rms),
         "total_path_length": total,
         "reference_path_length": float(ref.total_length),
         "path_ratio": ratio,
+        "reference_method": getattr(ref, "method", "exact"),
         "final_connectivity": link_connectivity(final_positions, final_points, D, R, r),
         "theorem_2_3_3": theorem_2_3_3(start, D, R, r),
         "outcome": diagnose(final_positions, final_points, D, R, r, tolerance),

@@ -1,13 +1,16 @@
 """The Chapter 2 communication channel: IDs only, limited range, lossy, delayed.
 
-Every step each robot broadcasts its own ID and its map point ``d^{x_i}(x_i)``
-(2.5).  A receiver pairs a message with the sensed displacement of its
-sender.  Each message reaches a sensed neighbour within the comms range with
-probability ``1 - loss``, ``delay`` steps after it was sent.  When a message
-is lost the receiver keeps the last value it received from that neighbour
-while the neighbour stays sensed; a neighbour it has never heard from is
-unknown (``-1``).  The channel is engine state; a robot only ever sees what
-it received.
+Every step each robot broadcasts its own ID and one integer payload, whose
+meaning the brain declares (for the Chapter 2 brains, its map point
+``d^{x_i}(x_i)`` of (2.5)).  A receiver pairs a message with the sensed
+displacement of its sender.  Each message reaches a sensed neighbour within
+the comms range with probability ``1 - loss``, ``delay`` steps after it was
+sent.  When a message is lost the receiver keeps the last value it received
+from that neighbour while the neighbour stays sensed; a neighbour it has never
+heard from is unknown (``-1``).  Everything is keyed by robot uid, so robots
+may join and leave: a robot that left is no longer sensed, so nothing more is
+heard from it, and what its neighbours last heard from it is dropped with the
+link.  The channel is engine state; a robot only ever sees what it received.
 """
 
 from __future__ import annotations
@@ -17,9 +20,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmshaper.engine.sensing import Links
+from swarmshaper.engine.keys import find_sorted
+from swarmshaper.engine.sensors.neighbours import Links
 
-__all__ = ["CommsParams", "Channel"]
+__all__ = ["CommsParams", "Channel", "UNKNOWN"]
 
 UNKNOWN = -1
 
@@ -43,8 +47,19 @@ class CommsParams:
     delay: int = 0
 
 
+class _Sent:
+    """One step's broadcasts: the senders' uids (ascending) and payloads."""
+
+    __slots__ = ("uid", "payload", "version")
+
+    def __init__(self, uid: np.ndarray, payload: np.ndarray, version: int) -> None:
+        self.uid = uid
+        self.payload = payload
+        self.version = version
+
+
 class Channel:
-    """Delivers broadcast map points along sensing links.
+    """Delivers broadcast payloads along sensing links.
 
     Parameters
     ----------
@@ -52,80 +67,113 @@ class Channel:
         Channel parameters.
     sensing_range
         Used when ``params.range`` is ``None``.
-    n_robots
-        Team size.
     """
 
-    def __init__(self, params: CommsParams, sensing_range: float, n_robots: int) -> None:
+    def __init__(self, params: CommsParams, sensing_range: float) -> None:
         self.params = params
         self.range = sensing_range if params.range is None else params.range
-        self.n = n_robots
-        self._history: deque[np.ndarray] = deque(maxlen=params.delay + 1)
+        self._history: deque[_Sent] = deque(maxlen=params.delay + 1)
         self._prev_keys = np.empty(0, dtype=np.int64)
         self._prev_vals = np.empty(0, dtype=np.int64)
         self._delivered: np.ndarray | None = None
         self._simple = params.loss == 0.0 and self.range >= sensing_range
 
-    def broadcast(self, points: np.ndarray) -> None:
-        """Record this step's broadcasts ``(n,)`` (map point per robot, -1 for none)."""
-        self._history.append(points.copy())
+    def broadcast(self, uid: np.ndarray, payload: np.ndarray, version: int = 0) -> None:
+        """Record this step's broadcasts: ``(n,)`` sender uids and payloads (-1 none).
 
-    def _sent(self) -> np.ndarray | None:
+        ``version`` is the world's team version; while it is unchanged, rows
+        at delivery time are rows at sending time and no lookup is needed.
+        """
+        self._history.append(_Sent(uid.copy(), payload.copy(), version))
+
+    def _sent(self) -> _Sent | None:
         """Broadcasts that arrive now (sent ``delay`` steps ago), or None."""
         if len(self._history) < self.params.delay + 1:
             return None
         return self._history[0]
 
-    def receive(self, links: Links, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    @staticmethod
+    def _payload_of(sent: _Sent, links: Links, idx: np.ndarray, uid: np.ndarray, version: int):
+        """Payloads sent by the targets of links ``idx`` (-1 for a sender not alive then)."""
+        tgt = links.target[idx]
+        if sent.version == version:
+            return sent.payload[tgt]
+        tu = uid[tgt]
+        out = np.full(tu.shape, UNKNOWN, dtype=np.int64)
+        hit, pos = find_sorted(sent.uid, tu)
+        out[hit] = sent.payload[pos[hit]]
+        return out
+
+    def receive(
+        self, links: Links, uid: np.ndarray, rng: np.random.Generator, version: int = 0
+    ) -> tuple[np.ndarray, np.ndarray]:
         """What each observer holds from each sensed neighbour this step.
+
+        Parameters
+        ----------
+        links
+            This step's sensing links.
+        uid
+            ``(n,)`` the robots' uids (rows of ``links``).
+        rng
+            Draws the losses.
+        version
+            The world's team version.
 
         Returns
         -------
-        ids, points
-            ``(E,)`` sender ID and map point per link, ``-1`` where unknown.
+        ids, payloads
+            ``(E,)`` sender uid and payload per link, ``-1`` where unknown.
         """
         sent = self._sent()
-        tgt = links.target
-        e = tgt.shape[0]
+        e = links.n_links
+        all_links = np.arange(e)
         if self._simple:
             self._delivered = np.ones(e, dtype=bool)
             if sent is None:
                 return np.full(e, UNKNOWN), np.full(e, UNKNOWN)
-            return tgt.astype(np.int64), sent[tgt].astype(np.int64)
-        in_range = np.einsum("ij,ij->i", links.true_displacement, links.true_displacement) <= (
-            self.range**2
-        )
-        delivered = in_range
+            vals = self._payload_of(sent, links, all_links, uid, version).astype(np.int64)
+            ids = uid[links.target].astype(np.int64)
+            return np.where(vals != UNKNOWN, ids, UNKNOWN), vals
+        td = links.true_displacement
+        delivered = np.einsum("ij,ij->i", td, td) <= self.range**2
         if self.params.loss > 0.0:
             delivered = delivered & (rng.random(e) >= self.params.loss)
         self._delivered = delivered
-        keys = links.observer.astype(np.int64) * self.n + tgt
+        keys = links.uid_keys
         vals = np.full(e, UNKNOWN, dtype=np.int64)
         # keep what was last heard from a neighbour that is still sensed
-        if self._prev_keys.size:
-            pos = np.searchsorted(self._prev_keys, keys)
-            pos = np.minimum(pos, self._prev_keys.size - 1)
-            hit = self._prev_keys[pos] == keys
-            vals[hit] = self._prev_vals[pos[hit]]
+        hit, pos = find_sorted(self._prev_keys, keys)
+        vals[hit] = self._prev_vals[pos[hit]]
         if sent is not None:
-            vals[delivered] = sent[tgt[delivered]]
+            idx = np.flatnonzero(delivered)
+            got = self._payload_of(sent, links, idx, uid, version)
+            ok = got != UNKNOWN
+            vals[idx[ok]] = got[ok]
         heard = vals != UNKNOWN
-        ids = np.where(heard, tgt, UNKNOWN).astype(np.int64)
+        ids = np.where(heard, uid[links.target], UNKNOWN).astype(np.int64)
         self._prev_keys = keys
         self._prev_vals = vals.copy()
         return ids, vals
 
-    def deliver_now(self, links: Links, sender: int, point: int, held: np.ndarray) -> np.ndarray:
+    def deliver_now(
+        self, links: Links, sender_row: int, payload: int, held: np.ndarray, ids: np.ndarray,
+        sender_uid: int,
+    ) -> np.ndarray:
         """Deliver a decision made mid-step (sequential schedule, zero delay).
 
-        Updates ``held`` (the ``(E,)`` map points held per link) in place for
-        the links on which ``sender`` is heard this step and returns the
-        indices of the updated links.
+        The links on which the sender is heard are the reverses of its own
+        row's links (sensing is symmetric), found by binary search.  Updates
+        ``held`` and ``ids`` (``(E,)`` payloads and sender ids per link) in
+        place and returns the updated link indices.
         """
         if self.params.delay != 0 or self._delivered is None:
             return np.empty(0, dtype=np.intp)
-        idx = np.flatnonzero((links.target == sender) & self._delivered)
-        held[idx] = point
+        a, b = links.offsets[sender_row], links.offsets[sender_row + 1]
+        idx = links.reverse(np.arange(a, b))
+        idx = idx[self._delivered[idx]]
+        held[idx] = payload
+        ids[idx] = sender_uid
         if not self._simple:
-            self._prev_vals[idx] = point
+            self._prev_vals[idx] = payload
         return idx

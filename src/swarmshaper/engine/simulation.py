@@ -1,34 +1,60 @@
-"""The simulation loop: world -> sensing, comms -> local views -> brains -> dynamics.
+"""The stepper: one loop, ``Simulation.step()``, drives every run.
 
-Each step: every robot senses its neighbours and receives their broadcasts;
-robots whose protocol is triggered decide (one at a time in a random order
-with ``schedule = "sequential"``, the thesis's "mapping decisions are made
-once at a time"; or all from the same messages with ``"synchronous"``);
-every robot's command is computed from its own view; the dynamics advance
-the world by ``dt``; the monitor measures and the recorder records.
+Data path of one step (files in :mod:`swarmshaper.engine`):
+
+1. the views prepared at the end of the previous step (``sensors/``,
+   ``comms.py`` or ``tracking.py`` -> ``localview.py``) are decided from:
+   triggered robots run their brain's protocol (one at a time in a random
+   order with ``schedule = "sequential"``, the thesis's "mapping decisions are
+   made once at a time"; or all from the same messages with
+   ``"synchronous"``), then every robot broadcasts its payload;
+2. every brain computes its robots' commands from the stacked views
+   (``brain.py``);
+3. the safety stages filter them, in order (``safety/``); velocity commands
+   for wheeled robots pass the adapter (``adapters.py``);
+4. the measures observe the step (``measure.py``, :mod:`swarmshaper.measures`),
+   the recorder records it (``recorder.py``) and the stop rule is checked
+   (``stop.py``);
+5. the plant moves the robots (``plant.py``, ``dynamics/``), team events due
+   by the new time are applied (``events.py``, ``world.py``), and the next
+   step's views are sensed.
+
+``run()``, the runner, the CLI and the experiments are thin drivers of this
+stepper; anything else (a Python user, a learning environment, a lab bridge)
+can drive it too, and can replace the plant or override commands.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from swarmshaper.engine.adapters import Adapter
+from swarmshaper.engine.brain import Brain, Workspace
 from swarmshaper.engine.comms import Channel, CommsParams
-from swarmshaper.engine.dynamics import DYNAMICS
-from swarmshaper.engine.localview import ViewBatch
-from swarmshaper.engine.monitor import Monitor
+from swarmshaper.engine.dynamics import Dynamics
+from swarmshaper.engine.dynamics.single_integrator import SingleIntegrator
+from swarmshaper.engine.events import Join, Leave, TeamEvent
+from swarmshaper.engine.localview import LocalView, ViewBatch
+from swarmshaper.engine.measure import Frame, Measure
+from swarmshaper.engine.plant import Plant, SimulatedPlant
 from swarmshaper.engine.recorder import Recorder, Recording
-from swarmshaper.engine.sensing import SensingParams, sense
+from swarmshaper.engine.safety import SafetyStage
+from swarmshaper.engine.sensors import Sensor, SensorContext
+from swarmshaper.engine.sensors.neighbours import Links, SensingParams, sense
 from swarmshaper.engine.stop import STOP_RULES, StopParams
 from swarmshaper.engine.tracking import Tracker
-from swarmshaper.protocols.base import Protocol
+from swarmshaper.engine.world import ROLES, World, role_code
 
-__all__ = ["EngineParams", "SimulationOutput", "simulate"]
+__all__ = ["EngineParams", "Simulation", "SimulationOutput", "StepInfo"]
 
 SCHEDULES = ("sequential", "synchronous")
+
+Progress = Callable[[str, float, float], None]
 
 
 @dataclass(frozen=True)
@@ -38,176 +64,723 @@ class EngineParams:
     Attributes
     ----------
     dt
-        Step (s).
+        Step (s); sampled dynamics replace it by their sampling period.
     schedule
         ``"sequential"`` or ``"synchronous"`` protocol decisions.
     record_every
         Trajectory sample interval in steps (0: choose from the team size).
-    dynamics
-        Name in :data:`~swarmshaper.engine.dynamics.DYNAMICS`.
     """
 
     dt: float = 0.01
     schedule: str = "sequential"
     record_every: int = 0
-    dynamics: str = "single-integrator"
+
+
+@dataclass(frozen=True)
+class StepInfo:
+    """What one :meth:`Simulation.step` did."""
+
+    t: float
+    step: int
+    n_robots: int
+    activations: int
+    remaps: int
+    done: bool
 
 
 @dataclass
 class SimulationOutput:
-    """What a run returns: the monitor's measures and the recording."""
+    """What a run returns: the measures, the recording and the counters."""
 
-    monitor: Monitor
+    measures: dict[str, Measure]
     recording: Recording
     steps: int
     sim_time: float
     activations: int
     remaps: int
     memory_exhausted: int
+    safety_interventions: dict[str, int]
+    events_applied: int
+    n_robots_start: int
     wall_time_s: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def simulate(
-    start: np.ndarray,
-    protocol: Protocol,
-    *,
-    sensing: SensingParams,
-    comms: CommsParams,
-    engine: EngineParams,
-    stop: StopParams,
-    rng: np.random.Generator,
-    meta: dict[str, Any] | None = None,
-    progress: Callable[[float], None] | None = None,
-) -> SimulationOutput:
-    """Run one simulation.
+class _Group:
+    """The robots of some roles and the brain, stages and workspace they run."""
+
+    def __init__(self, brain: Brain, roles: tuple[int, ...], stages: list[SafetyStage]) -> None:
+        self.brain = brain
+        self.roles = roles
+        self.stages = stages
+        self.workspace = Workspace()
+
+
+class Simulation:
+    """A steppable run.
 
     Parameters
     ----------
     start
         ``(n, 2)`` start positions.
-    protocol
-        The robots' brain (one instance serves every robot; per-robot
-        state lives in the memories the engine hands each robot).
-    sensing, comms, engine, stop
-        Parameters.
+    brain
+        The brain of every robot (of every role not in ``role_brains``).
+    sensing
+        Neighbour sensor parameters.
     rng
-        Source of all randomness of the run (noise, losses, decision order).
+        Source of all randomness (a Generator; its seed sequence is kept so
+        that :meth:`reset` replays the run exactly).
+    comms, engine, stop
+        Parameters.
+    formation
+        ``(m, 2)`` objective map for the assignment measures (map-point brains).
+    dynamics
+        The dynamics plug-in (default: single integrator (2.1)).
+    plant
+        What moves the robots (default: the dynamics, simulated).
+    adapter
+        Velocity-to-wheels adapter for velocity brains on wheeled dynamics.
+    safety
+        Stages applied after each brain's own ``default_safety`` stages.
+    events
+        Team events (joins and leaves).
+    role, radius, headings
+        ``(n,)`` role names or codes, body radii (m) and initial headings.
+    arena
+        ``(xmin, ymin, xmax, ymax)`` for the ``borders`` sensor.
+    sensors
+        Extra sensors (besides those the brains declare).
+    measures
+        Extra measures (the standard ones are always present).
+    role_brains
+        Brains for particular roles, by role name.
+    stage_factory
+        Builds a brain's ``default_safety`` stage by name (the scenario
+        builder passes the registry's).
+    initial_claims
+        ``(n,)`` each starting robot's first claim, instead of its brain's
+        :meth:`~swarmshaper.engine.brain.Brain.arrive` (robots deployed with a
+        known assignment).
     meta
         Facts stored with the recording.
-    progress
-        Called with the simulated time now and then.
-
-    Returns
-    -------
-    SimulationOutput
     """
-    import time
 
-    wall0 = time.perf_counter()
-    x = np.array(start, dtype=float)
-    n = x.shape[0]
-    D = protocol.D
-    dt = engine.dt
-    stop_rule = STOP_RULES.get(stop.rule)
-    step_fn = DYNAMICS.get(engine.dynamics)
-    seq = engine.schedule == "sequential"
-    rng_sense, rng_comms, rng_order = rng.spawn(3)
-    channel = Channel(comms, sensing.range, n)
-    tracker = None if protocol.uses_comms else Tracker(n)
-    record_every = engine.record_every or max(1, n // 50)
-    rec = Recorder(record_every)
-    mon = Monitor(D, n, stop.tolerance, stop.force_threshold)
-    own = np.full(n, -1, dtype=np.int64)
-    memories: list[Any] = [None] * n
-    n_steps = int(round(stop.t_max / dt))
-    activations = remaps = 0
+    def __init__(
+        self,
+        start: np.ndarray,
+        brain: Brain,
+        *,
+        sensing: SensingParams,
+        rng: np.random.Generator,
+        comms: CommsParams | None = None,
+        engine: EngineParams | None = None,
+        stop: StopParams | None = None,
+        formation: np.ndarray | None = None,
+        dynamics: Dynamics | None = None,
+        plant: Plant | None = None,
+        adapter: Adapter | None = None,
+        safety: Sequence[SafetyStage] = (),
+        events: Sequence[TeamEvent] = (),
+        role: Sequence[str | int] | np.ndarray | None = None,
+        radius: np.ndarray | float | None = None,
+        headings: np.ndarray | None = None,
+        arena: tuple[float, float, float, float] | None = None,
+        sensors: Sequence[Sensor] = (),
+        measures: Sequence[Measure] = (),
+        role_brains: Mapping[str, Brain] | None = None,
+        stage_factory: Callable[[str], SafetyStage] | None = None,
+        initial_claims: np.ndarray | None = None,
+        meta: dict[str, Any] | None = None,
+    ) -> None:
+        self.start = np.array(start, dtype=float).reshape(-1, 2)
+        self.sensing = sensing
+        self.comms = comms or CommsParams()
+        self.engine = engine or EngineParams()
+        self.stop_params = stop or StopParams()
+        self.formation = np.empty((0, 2)) if formation is None else np.asarray(formation, float)
+        self.dynamics = dynamics or SingleIntegrator()
+        self._plant_given = plant
+        self.adapter = adapter
+        self.safety = list(safety)
+        self.events = sorted(events, key=lambda e: e.t)
+        n = self.start.shape[0]
+        codes = (
+            np.zeros(n, np.int8)
+            if role is None
+            else np.array([r if isinstance(r, int | np.integer) else role_code(r) for r in role])
+        ).astype(np.int8)
+        self._role0 = codes
+        self._radius0 = np.broadcast_to(np.asarray(0.0 if radius is None else radius, float), (n,))
+        self._headings0 = headings
+        self._initial_claims = None if initial_claims is None else np.asarray(
+            initial_claims, dtype=np.int64
+        )
+        self.arena = arena
+        self.meta = dict(meta or {})
+        self._extra_measures = list(measures)
+        self._stage_factory = stage_factory
+        role_brains = dict(role_brains or {})
+        self._brains_by_role = {role_code(k): v for k, v in role_brains.items()}
+        self._default_brain = brain
+        brains = [brain, *role_brains.values()]
+        kinds = {b.uses_comms for b in brains}
+        if len(kinds) > 1:
+            raise ValueError("brains that communicate and brains that do not cannot share a run")
+        self.uses_comms = kinds.pop()
+        self.stop_rule = STOP_RULES.get(self.stop_params.rule)
+        if self.engine.schedule not in SCHEDULES:
+            raise ValueError(f"schedule must be one of {SCHEDULES}")
+        for b in brains:
+            if b.command == "velocity" and self.dynamics.command == "wheels" and adapter is None:
+                raise ValueError(
+                    f"protocol '{b.name}' commands velocities but '{self.dynamics.name}' "
+                    "takes wheel speeds: give a command adapter"
+                )
+            if b.command == "wheels" and self.dynamics.command != "wheels":
+                raise ValueError(
+                    f"protocol '{b.name}' commands wheel speeds but '{self.dynamics.name}' "
+                    "takes velocities"
+                )
+        sensor_names = {s.name for s in sensors}
+        self._sensors = list(sensors)
+        needed = {name for b in brains for name in b.sensors} - sensor_names
+        if needed:
+            from swarmshaper.engine.sensors import SENSORS
 
-    def views() -> tuple[Any, ViewBatch]:
-        links = sense(x, sensing, rng_sense)
-        if tracker is None:
-            ids, held = channel.receive(links, rng_comms)
+            for name in sorted(needed):
+                self._sensors.append(SENSORS.get(name)(None, sensing.range))
+        self.dt = self.dynamics.step_period(self.engine.dt)
+        seq = rng.bit_generator.seed_seq
+        self._bitgen = type(rng.bit_generator)
+        self._seed = (seq.entropy, seq.spawn_key, seq.pool_size)
+        self.reset()
+
+    # -- construction from a scenario ------------------------------------------------
+    @classmethod
+    def from_scenario(cls, scenario: Any, seed: int | None = None, **kw: Any) -> Simulation:
+        """Build from a scenario file path or a :class:`~swarmshaper.scenario.Scenario`.
+
+        The scenario's formation, start, plug-ins and events are resolved as
+        ``swarmshaper simulate`` does (:func:`swarmshaper.build.build_simulation`).
+        """
+        from swarmshaper.build import build_simulation
+
+        return build_simulation(scenario, seed=seed, **kw)
+
+    # -- randomness --------------------------------------------------------------------
+    def _generator(self, ss: np.random.SeedSequence) -> np.random.Generator:
+        return np.random.Generator(self._bitgen(ss))
+
+    # -- reset -------------------------------------------------------------------------
+    def reset(self, progress: Progress | None = None) -> None:
+        """Restart the run from the start (same seed: the same run)."""
+        ent, key, pool = self._seed
+        root = np.random.SeedSequence(ent, spawn_key=key, pool_size=pool)
+        # the first three streams keep the order of swarmshaper 0.1 (same runs)
+        s_sense, s_comms, s_order = root.spawn(3)
+        s_events, s_plant, s_safety, s_sensors = root.spawn(4)
+        self._rng_sense = self._generator(s_sense)
+        self._rng_sensors = self._generator(s_sensors)
+        self._rng_comms = self._generator(s_comms)
+        self._rng_order = self._generator(s_order)
+        self._rng_events = self._generator(s_events)
+        self._rng_safety = self._generator(s_safety)
+        self.plant = self._plant_given or SimulatedPlant(self.dynamics, self._generator(s_plant))
+        state = self.dynamics.initial_state(self.start, self._headings0)
+        self.world = World(state, self._role0, self._radius0)
+        self._claims = self.world.add_column("claim", -1, np.int64)
+        self.world.add_objects("memory", lambda: None)
+        self.world.add_column("needs_memory", False, bool)
+        self.world.add_column("arrived", False, bool)
+        self._start_of: dict[int, np.ndarray] = {}
+        self.channel = Channel(self.comms, self.sensing.range)
+        self.tracker = None if self.uses_comms else Tracker()
+        n0 = self.start.shape[0]
+        self.recorder = Recorder(self.engine.record_every or max(1, n0 // 50))
+        self._build_groups()
+        self._build_measures()
+        self.step_index = 0
+        self.t = 0.0
+        self.done = False
+        self.activations = 0
+        self.remaps = 0
+        self.events_applied = 0
+        self._exhausted_left = 0
+        self._valid_left = 0
+        self.interventions = {s.name: 0 for g in self._groups for s in g.stages}
+        self._pending = list(self.events)
+        self._arriving = np.empty(0, dtype=np.intp)
+        self.n_robots_start = n0
+        self._wall0 = time.perf_counter()
+        self._apply_events(0.0)
+        for u, p in zip(self.world.uid.tolist(), self.world.positions, strict=True):
+            self._start_of.setdefault(int(u), p.copy())
+        self.n_robots_start = self.world.n
+        # t0: each robot's first claim from its own view (Initialisation (2.9))
+        self._links, self._batch = self._sense()
+        self._rng_trigger = self._rng_order.spawn(1)[0]
+        self._arrive_all(progress)
+        claims = self._claims
+        for r in range(self.world.n):
+            self.recorder.event(0, int(self.world.uid[r]), "init", -1, int(claims[r]))
+        self._broadcast()
+        if self.uses_comms and self.comms.delay == 0:
+            # the first broadcasts arrive at t0 (memory M(t0))
+            self._links, self._batch = self._sense()
+        memories = self.world.objects("memory")
+        for r in range(self.world.n):
+            memories[r] = self._brain_of_row(r).init_memory(self._batch.view(r))
+        for g in self._groups:
+            g.workspace.changed = np.arange(self.world.n)
+        self.world.column("arrived")[:] = False
+
+    def _build_groups(self) -> None:
+        role_sets: dict[int, list[int]] = {}
+        for code in range(len(ROLES)):
+            b = self._brains_by_role.get(code, self._default_brain)
+            role_sets.setdefault(id(b), []).append(code)
+        brains = {id(self._default_brain): self._default_brain}
+        brains.update({id(b): b for b in self._brains_by_role.values()})
+        self._groups = []
+        for bid, codes in role_sets.items():
+            b = brains[bid]
+            stages = [self._make_stage(name) for name in b.default_safety] + [
+                s for s in self.safety if s.acts_on in ("velocity", "wheels")
+            ]
+            self._groups.append(_Group(b, tuple(codes), stages))
+        self._single = len(self._groups) == 1
+
+    def _make_stage(self, name: str) -> SafetyStage:
+        if self._stage_factory is not None:
+            return self._stage_factory(name)
+        from swarmshaper.engine.safety import SAFETY, SafetyContext
+
+        ctx = SafetyContext(self.sensing.range, self.dt, self.formation)
+        return SAFETY.get(name)(ctx)
+
+    def _build_measures(self) -> None:
+        from swarmshaper.measures import (
+            AssignmentMeasure,
+            BodiesMeasure,
+            ConnectivityMeasure,
+            ControlEdgeMeasure,
+            ControlMeasure,
+            PathMeasure,
+        )
+
+        ms: list[Measure] = [ControlMeasure()]
+        if self.formation.shape[0] and any(g.brain.claims == "map point" for g in self._groups):
+            p = self.stop_params
+            ms.append(AssignmentMeasure(self.formation, p.tolerance, p.force_threshold))
+        ms += [ConnectivityMeasure(), BodiesMeasure(), ControlEdgeMeasure()]
+        self.paths = PathMeasure(self.world)
+        ms.append(self.paths)
+        ms += self._extra_measures
+        self._measures = {m.name: m for m in ms}
+
+    def _brain_of_row(self, r: int) -> Brain:
+        if self._single:
+            return self._default_brain
+        return self._brains_by_role.get(int(self.world.role[r]), self._default_brain)
+
+    def _group_rows(self, g: _Group) -> np.ndarray | None:
+        """Rows of group g, or None when it covers every robot."""
+        if self._single:
+            return None
+        return np.flatnonzero(np.isin(self.world.role, g.roles))
+
+    # -- sensing -----------------------------------------------------------------------
+    def _sense(self) -> tuple[Links, ViewBatch]:
+        w = self.world
+        links = sense(w.positions, self.sensing, self._rng_sense, w.uid)
+        if self.tracker is None:
+            ids, held = self.channel.receive(links, w.uid, self._rng_comms, w.version)
         else:
-            ids, held = tracker.labels(links), np.full(links.n_links, -1, dtype=np.int64)
-        return links, ViewBatch(links.offsets, links.observer, links.displacement, ids, held, own)
+            ids, held = self.tracker.labels(links), np.full(links.n_links, -1, dtype=np.int64)
+        heading = self.dynamics.heading(w.state)
+        wheels = self.dynamics.wheels(w.state)
+        extra: dict[str, np.ndarray] = {}
+        if self._sensors:
+            ctx = SensorContext(w.positions, heading, w.role, self.arena)
+            for s in self._sensors:
+                extra.update(s.read(ctx, self._rng_sensors))
+        batch = ViewBatch(
+            uid=w.uid,
+            offsets=links.offsets,
+            observer=links.observer,
+            displacements=links.displacement,
+            neighbour_ids=ids,
+            messages=held,
+            own_claims=self._claims,
+            neighbour_roles=w.role[links.target] if w.role.any() else None,
+            heading=heading,
+            wheels=wheels,
+            extra=extra,
+        )
+        return links, batch
 
-    # t0: Initialisation (2.9) from each robot's own sensed displacements
-    links, batch = views()
-    rng_trigger = rng_order.spawn(1)[0]
-    if protocol.centralised:
-        own[:] = protocol.assign(x)  # type: ignore[attr-defined]
-    else:
-        for i in range(n):
-            own[i] = protocol.initialise(batch.view(i))
-    for i in range(n):
-        rec.event(0, i, "init", -1, int(own[i]))
-    channel.broadcast(own)
-    if tracker is None and comms.delay == 0:
-        links, batch = views()  # the first broadcasts arrive at t0 (memory M(t0))
-    for i in range(n):
-        memories[i] = protocol.init_memory(batch.view(i))
+    def _broadcast(self) -> None:
+        if self.uses_comms:
+            self.channel.broadcast(self.world.uid, self._claims, self.world.version)
 
-    step = 0
-    t = 0.0
-    while True:
-        if step > 0:
-            links, batch = views()
-            trig = np.flatnonzero(protocol.triggered(batch, rng_trigger))
+    def _arrive_all(self, progress: Progress | None) -> None:
+        """First claims of every robot at t0."""
+        w = self.world
+        n = w.n
+        if self._initial_claims is not None:
+            n0 = self._initial_claims.shape[0]
+            self._claims[:n0] = self._initial_claims
+        for g in self._groups:
+            rows = self._group_rows(g)
+            rows_a = np.arange(n) if rows is None else rows
+            if self._initial_claims is not None:
+                rows_a = rows_a[w.uid[rows_a] >= self._initial_claims.shape[0]]
+            if g.brain.omniscient:
+                self._claims[rows_a] = g.brain.assign(w.positions[rows_a])
+                continue
+            tick = max(1, rows_a.size // 100)
+            for k, r in enumerate(rows_a.tolist()):
+                self._claims[r] = g.brain.arrive(self._batch.view(r))
+                if progress is not None and (k + 1) % tick == 0:
+                    progress("init", k + 1, rows_a.size)
+
+    # -- the team ----------------------------------------------------------------------
+    def add_robots(
+        self,
+        positions: np.ndarray,
+        role: str = "robot",
+        radius: float | None = None,
+        heading: float | None = None,
+    ) -> np.ndarray:
+        """Robots join now (between steps); returns their fresh uids.
+
+        Each new robot's brain :meth:`~swarmshaper.engine.brain.Brain.arrive`
+        runs on its first view, and its memory is set up on the step after.
+        """
+        pos = np.atleast_2d(np.asarray(positions, dtype=float))
+        if pos.ndim != 2 or pos.shape[1] != 2 or pos.shape[0] == 0:
+            raise ValueError("positions must be (k, 2)")
+        rad = float(self._radius0.max(initial=0.0) if radius is None else radius)
+        heads = None if heading is None else np.full(pos.shape[0], heading)
+        state = self.dynamics.initial_state(pos, heads)
+        uids = self.world.add(state, role_code(role), rad)
+        self._claims = self.world.column("claim")
+        self.world.column("arrived")[-pos.shape[0] :] = True
+        for g in self._groups:
+            g.workspace.clear()
+        for u, p in zip(uids.tolist(), pos, strict=True):
+            self._start_of[int(u)] = p.copy()
+            self.recorder.event(self.step_index, int(u), "join", -1, -1)
+        self._batch = None  # the next step senses the new team
+        return uids
+
+    def remove_robots(self, uids: Sequence[int] | np.ndarray) -> None:
+        """Robots leave now: gone from sensing, the channel and the team."""
+        uids = np.unique(np.asarray(uids, dtype=np.int64))
+        if uids.size == 0:
+            return
+        rows = self.world.rows_of(uids)
+        for m in self._measures.values():
+            m.on_remove(uids, rows, self.world)
+        mems = self.world.objects("memory")
+        for r in rows.tolist():
+            self._exhausted_left += getattr(mems[r], "exhausted", 0)
+            self._valid_left += getattr(mems[r], "valid", 0)
+        self.world.remove(uids)
+        self._claims = self.world.column("claim")
+        for g in self._groups:
+            g.workspace.clear()
+        for u in uids.tolist():
+            self.recorder.event(self.step_index, int(u), "leave", -1, -1)
+        self._batch = None
+
+    def _apply_events(self, t: float) -> None:
+        eps = 1e-9 * self.dt
+        while self._pending and self._pending[0].t <= t + eps:
+            ev = self._pending.pop(0)
+            if isinstance(ev, Join):
+                self._check_join(ev)
+                self.add_robots(ev.positions, ev.role, ev.radius, ev.heading)
+            elif isinstance(ev, Leave):
+                protected = {
+                    u for e in self._pending if isinstance(e, Leave) for u in e.robots
+                }
+                gone = ev.pick(self.world.uid, protected, self._rng_events)
+                missing = gone[~self.world.alive(gone)]
+                if missing.size:
+                    from swarmshaper.errors import InputError
+
+                    raise InputError(
+                        "events.leave.robots",
+                        f"robot {int(missing[0])} is not in the team at t = {ev.t:g} s",
+                    )
+                self.remove_robots(gone)
+            self.events_applied += 1
+
+    def _check_join(self, ev: Join) -> None:
+        radius = float(self._radius0.max(initial=0.0) if ev.radius is None else ev.radius)
+        if radius <= 0 or self.world.n == 0:
+            return
+        from scipy.spatial import cKDTree
+
+        from swarmshaper.errors import InputError
+
+        tree = cKDTree(self.world.positions)
+        reach = radius + float(self.world.radius.max(initial=0.0))
+        d, j = tree.query(ev.positions, k=1)
+        bad = np.flatnonzero(d < reach)
+        if bad.size:
+            k = int(bad[0])
+            raise InputError(
+                f"events.join.positions[{k}]",
+                f"lies on robot {int(self.world.uid[j[k]])} at t = {ev.t:g} s "
+                f"({d[k]:.3g} m apart, bodies need {reach:.3g} m)",
+            )
+
+    def _prepare(self) -> None:
+        """Sense the next step's views; new robots arrive, last step's get a memory."""
+        self._links, self._batch = self._sense()
+        w = self.world
+        memories = w.objects("memory")
+        need = np.flatnonzero(w.column("needs_memory"))
+        for r in need.tolist():
+            memories[r] = self._brain_of_row(r).init_memory(self._batch.view(r))
+        w.column("needs_memory")[need] = False
+        arrived = np.flatnonzero(w.column("arrived"))
+        for r in arrived.tolist():
+            brain = self._brain_of_row(r)
+            self._claims[r] = brain.arrive(self._batch.view(r))
+            self.recorder.event(self.step_index, int(w.uid[r]), "init", -1, int(self._claims[r]))
+        w.column("needs_memory")[arrived] = True
+        self._arriving = arrived
+        w.column("arrived")[:] = False
+        if need.size:
+            for g in self._groups:
+                g.workspace.changed = np.union1d(g.workspace.changed, need)
+
+    # -- one step ----------------------------------------------------------------------
+    def step(self, commands: Mapping[int, np.ndarray] | None = None) -> StepInfo:
+        """Advance the run by one step.
+
+        Parameters
+        ----------
+        commands
+            Optional commands by uid that replace the brains' commands for
+            those robots this step (in the dynamics' command space: velocities
+            or wheel speeds), for policies driven from outside.
+        """
+        if self.done:
+            raise RuntimeError("the run has ended; reset() to run it again")
+        if self._batch is None:
+            self._arriving = np.empty(0, dtype=np.intp)
+            self._prepare()
+        k = self.step_index
+        links, batch = self._links, self._batch
+        w = self.world
+        act0, remap0 = self.activations, self.remaps
+        if k > 0:
+            self._decide(links, batch)
+            self._broadcast()
+        velocity, command, reports = self._control(batch)
+        if commands:
+            uids = np.fromiter(commands.keys(), dtype=np.int64)
+            rows = w.rows_of(uids)
+            command = command.copy()
+            command[rows] = np.array([commands[int(u)] for u in uids], dtype=float)
+            if velocity is not None and self.dynamics.command == "velocity":
+                velocity = command
+        frame = Frame(self.t, k, w, links, command, velocity, self._claims, reports)
+        series: dict[str, float] = {"step_times": self.t}
+        for m in self._measures.values():
+            m.observe(frame)
+            series.update(m.series())
+        heading = self.dynamics.heading(w.state)
+        wheels = self.dynamics.wheels(w.state)
+        self.recorder.sample(k, self.t, w.uid, w.positions, self._claims, heading, wheels)
+        self.recorder.series(series)
+        n_steps = int(round(self.stop_params.t_max / self.dt))
+        if self.stop_rule(self._measures, self.stop_params) or k >= n_steps:
+            self.done = True
+        else:
+            old = w.positions.copy()
+            self.plant.apply(w, command, self.dt)
+            for m in self._measures.values():
+                m.moved(w, old)
+            self.step_index = k + 1
+            self.t = self.step_index * self.dt
+            self._apply_events(self.t)
+            self._arriving = np.empty(0, dtype=np.intp)
+            self._prepare()
+        return StepInfo(
+            self.t,
+            k,
+            w.n,
+            self.activations - act0,
+            self.remaps - remap0,
+            self.done,
+        )
+
+    def _decide(self, links: Links, batch: ViewBatch) -> None:
+        seq = self.engine.schedule == "sequential"
+        memories = self.world.objects("memory")
+        claims = self._claims
+        uid = self.world.uid
+        rec = self.recorder
+        k = self.step_index
+        for g in self._groups:
+            rows = self._group_rows(g)
+            sub = batch if rows is None else batch.subset(rows)
+            trig = np.flatnonzero(g.brain.triggered(sub, self._rng_trigger))
+            if rows is not None:
+                trig = rows[trig]
+            if self._arriving.size:
+                trig = np.setdiff1d(trig, self._arriving)
+            changed: list[int] = []
             if trig.size:
                 if seq:
-                    trig = rng_order.permutation(trig)
+                    trig = self._rng_order.permutation(trig)
+                    decisions = None
+                else:
+                    decisions = g.brain.decide_batch(batch, trig, memories, g.workspace)
                 pending: list[tuple[int, int]] = []
-                for i in trig:
-                    i = int(i)
-                    dec = protocol.decide(batch.view(i), memories[i])
-                    activations += 1
-                    if dec.point is not None and dec.point != own[i]:
+                for idx, i in enumerate(trig.tolist()):
+                    if decisions is not None:
+                        dec = decisions[idx]
+                    else:
+                        dec = g.brain.decide(batch.view(i), memories[i])
+                    self.activations += 1
+                    if dec.event != "none":
+                        changed.append(i)
+                    if dec.point is not None and dec.point != claims[i]:
                         if seq:
-                            rec.event(step, i, "remap", int(own[i]), dec.point)
-                            own[i] = dec.point
-                            channel.deliver_now(links, i, dec.point, batch.neighbour_points)
+                            rec.event(k, int(uid[i]), "remap", int(claims[i]), dec.point)
+                            claims[i] = dec.point
+                            if self.uses_comms:
+                                self.channel.deliver_now(
+                                    links,
+                                    i,
+                                    dec.point,
+                                    batch.messages,
+                                    batch.neighbour_ids,
+                                    int(uid[i]),
+                                )
                         else:
                             pending.append((i, dec.point))
-                        remaps += 1
+                        self.remaps += 1
                     elif dec.event in ("kept", "memory-exhausted-stay"):
-                        rec.event(step, i, dec.event, int(own[i]), int(own[i]))
+                        rec.event(k, int(uid[i]), dec.event, int(claims[i]), int(claims[i]))
                 for i, p in pending:
-                    rec.event(step, i, "remap", int(own[i]), p)
-                    own[i] = p
-            channel.broadcast(own)
-        u = protocol.control(batch, memories)
-        facts = mon.observe(t, x, own, u, links)
-        rec.sample(step, t, x, own)
-        rec.series(
-            step_times=t,
-            degree=facts.degree,
-            formation_error=facts.formation_error,
-            mean_control=facts.mean_control,
-            max_control=facts.max_control,
-            connected=facts.connected,
-            edge_norm_sum=float(getattr(protocol, "edge_norm_sum", float("nan"))),
+                    rec.event(k, int(uid[i]), "remap", int(claims[i]), p)
+                    claims[i] = p
+            g.workspace.changed = np.union1d(g.workspace.changed, changed).astype(np.intp)
+
+    def _control(self, batch: ViewBatch):
+        w = self.world
+        n = w.n
+        memories = w.objects("memory")
+        wheeled = self.dynamics.command == "wheels"
+        velocity = np.zeros((n, 2)) if any(g.brain.command == "velocity" for g in self._groups) \
+            else None
+        command = np.zeros((n, 2))
+        reports: dict[str, float] = {}
+        for g in self._groups:
+            rows = self._group_rows(g)
+            sub = batch if rows is None else batch.subset(rows)
+            mems = memories if rows is None else [memories[r] for r in rows.tolist()]
+            if rows is not None:
+                ws_changed = g.workspace.changed
+                g.workspace.changed = np.flatnonzero(np.isin(rows, ws_changed))
+            g.workspace.reports = {}
+            u = np.asarray(g.brain.control(sub, mems, g.workspace), dtype=float).reshape(-1, 2)
+            g.workspace.changed = np.empty(0, dtype=np.intp)
+            reports.update(g.workspace.reports)
+            kind = g.brain.command
+            for s in g.stages:
+                if s.acts_on == kind:
+                    u, hit = s.apply(sub, u, self._rng_safety)
+                    self.interventions[s.name] += int(np.count_nonzero(hit))
+            sel = slice(None) if rows is None else rows
+            if kind == "velocity":
+                velocity[sel] = u
+                if wheeled:
+                    head = self.dynamics.heading(w.state)
+                    u = self.adapter(u, head if rows is None else head[rows])
+                    for s in g.stages:
+                        if s.acts_on == "wheels":
+                            u, hit = s.apply(sub, u, self._rng_safety)
+                            self.interventions[s.name] += int(np.count_nonzero(hit))
+            command[sel] = u
+        return velocity, command, reports
+
+    # -- driving and reading -----------------------------------------------------------
+    def run(self, progress: Progress | None = None) -> SimulationOutput:
+        """Step until the stop rule holds or ``t_max``; return the output."""
+        t_max = self.stop_params.t_max
+        while not self.done:
+            self.step()
+            if progress is not None and self.step_index % 100 == 0:
+                progress("run", self.t, t_max)
+        return self.output()
+
+    def views(self) -> dict[int, LocalView]:
+        """Each alive robot's local view for the next step, keyed by uid."""
+        if self._batch is None:
+            self._arriving = np.empty(0, dtype=np.intp)
+            self._prepare()
+        b = self._batch
+        return {int(b.uid[r]): b.view(r) for r in range(b.n)}
+
+    def measures(self) -> dict[str, Any]:
+        """The current value of every measure, flattened into one dict."""
+        out: dict[str, Any] = {}
+        for m in self._measures.values():
+            out.update(m.series())
+            out.update(m.summary())
+        return out
+
+    def measure(self, name: str) -> Measure:
+        """One measure object by name."""
+        return self._measures[name]
+
+    def start_positions(self, uids: np.ndarray) -> np.ndarray:
+        """``(k, 2)`` where each robot started (its join position for joiners)."""
+        return np.array([self._start_of[int(u)] for u in uids]).reshape(-1, 2)
+
+    def output(self) -> SimulationOutput:
+        """The run's output so far (the recording ends at the current state)."""
+        w = self.world
+        self.recorder.force_sample(
+            self.t,
+            w.uid,
+            w.positions,
+            self._claims,
+            self.dynamics.heading(w.state),
+            self.dynamics.wheels(w.state),
         )
-        if stop_rule(mon, stop) or step >= n_steps:
-            break
-        x_new = step_fn(x, u, dt)
-        mon.moved(x, x_new)
-        x = x_new
-        step += 1
-        t = step * dt
-        if progress is not None and step % 100 == 0:
-            progress(t)
-    rec.force_sample(t, x, own)
-    exhausted = sum(getattr(m, "exhausted", 0) for m in memories)
-    valid = sum(getattr(m, "valid", 0) for m in memories)
-    recording = rec.finish(dt, D, dict(meta or {}))
-    return SimulationOutput(
-        monitor=mon,
-        recording=recording,
-        steps=step,
-        sim_time=t,
-        activations=activations,
-        remaps=remaps,
-        memory_exhausted=exhausted,
-        wall_time_s=time.perf_counter() - wall0,
-        extra={"final_positions": x, "final_points": own.copy(), "valid_activations": valid},
-    )
+        mems = w.objects("memory")
+        exhausted = self._exhausted_left + sum(getattr(m, "exhausted", 0) for m in mems)
+        valid = self._valid_left + sum(getattr(m, "valid", 0) for m in mems)
+        recording = self.recorder.finish(
+            self.dt, self.formation, dict(self.meta), w.ever_role, w.ever_radius
+        )
+        return SimulationOutput(
+            measures=self._measures,
+            recording=recording,
+            steps=self.step_index,
+            sim_time=self.t,
+            activations=self.activations,
+            remaps=self.remaps,
+            memory_exhausted=exhausted,
+            safety_interventions=dict(self.interventions),
+            events_applied=self.events_applied,
+            n_robots_start=self.n_robots_start,
+            wall_time_s=time.perf_counter() - self._wall0,
+            extra={
+                "final_positions": w.positions.copy(),
+                "final_points": self._claims.copy(),
+                "final_uids": w.uid.copy(),
+                "valid_activations": valid,
+                "start_positions": self.start_positions(w.uid),
+                "path_lengths": self.paths.lengths(w),
+            },
+        )

@@ -1,11 +1,15 @@
-"""Stop rules, registered by the names scenario files use (``[stop] rule``)."""
+"""Stop rules, registered by the names scenario files use (``[stop] rule``).
+
+A rule reads the run's measures by name (see :mod:`swarmshaper.measures`) and
+returns True when the run should end; every run also ends at ``t_max``.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
-from swarmshaper.engine.monitor import Monitor
 from swarmshaper.registry import Registry
 
 __all__ = ["STOP_RULES", "StopParams"]
@@ -36,23 +40,32 @@ class StopParams:
     force_threshold: float = 10.0
 
 
-StopRule = Callable[[Monitor, StopParams], bool]
+StopRule = Callable[[Mapping[str, Any], StopParams], bool]
 STOP_RULES: Registry[StopRule] = Registry("stop rule", "stop.rule")
 
 
 @STOP_RULES.register("converged")
-def _converged_at_rest(mon: Monitor, p: StopParams) -> bool:
+def _converged_at_rest(m: Mapping[str, Any], p: StopParams) -> bool:
     """One-to-one, formation error within tolerance and every robot at rest."""
-    return mon.converged and mon.last is not None and mon.last.max_control <= p.rest_speed
+    a = m.get("assignment")
+    return a is not None and a.converged and m["control"].max <= p.rest_speed
 
 
 @STOP_RULES.register("thesis-ch2")
-def _thesis_ch2(mon: Monitor, p: StopParams) -> bool:
+def _thesis_ch2(m: Mapping[str, Any], p: StopParams) -> bool:
     """Section 2.4: every map point taken and the mean control force below the threshold."""
-    return mon.t_s is not None
+    a = m.get("assignment")
+    return a is not None and a.t_s is not None
 
 
 @STOP_RULES.register("t-max")
-def _t_max(mon: Monitor, p: StopParams) -> bool:
+def _t_max(m: Mapping[str, Any], p: StopParams) -> bool:
     """Run until t_max."""
     return False
+
+
+@STOP_RULES.register("goal-reached")
+def _goal(m: Mapping[str, Any], p: StopParams) -> bool:
+    """A path follower reached its goal (the ``goal`` measure)."""
+    g = m.get("goal")
+    return g is not None and g.reached

@@ -136,11 +136,11 @@ def decision_disagreement(rec, scenario: Scenario, every_s: float = 5.0) -> dict
     dict
         ``within`` and ``across`` as fractions of (i, j) pairs.
     """
+    from swarmshaper.build import make_brain
     from swarmshaper.engine.localview import LocalView
-    from swarmshaper.engine.sensing import sense
-    from swarmshaper.protocols import PROTOCOLS
+    from swarmshaper.engine.sensors.neighbours import sense
 
-    prot = PROTOCOLS.get(scenario.protocol)(scenario.formation, scenario.protocol_options)
+    prot = make_brain(scenario)
     step = max(1, int(round(every_s / max(rec.times[1] - rec.times[0], 1e-9))))
     within = across = total = 0
     for k in range(0, rec.times.size, step):
@@ -149,7 +149,7 @@ def decision_disagreement(rec, scenario: Scenario, every_s: float = 5.0) -> dict
         own_pts, given = {}, {}
         for i in range(x.shape[0]):
             a, b = links.offsets[i], links.offsets[i + 1]
-            v = LocalView(i, -1, links.displacement[a:b], np.arange(b - a), np.full(b - a, -1))
+            v = LocalView.make(links.displacement[a:b], own_id=i)
             own, mapped = prot.map_neighbourhood(v)
             own_pts[i] = own
             tg = links.target[a:b]
@@ -168,21 +168,21 @@ def j_orientation_evidence(k: int) -> dict[str, int]:
     """At team k's exact start (its formation turned by 120 degrees), how often the
     faithful decision prefers, by J (4.12), another mapping over the shape-true one
     (robot r to point r, the correspondence of the turn)."""
+    from swarmshaper.build import make_brain
     from swarmshaper.engine.localview import LocalView
-    from swarmshaper.engine.sensing import sense
-    from swarmshaper.protocols import PROTOCOLS
+    from swarmshaper.engine.sensors.neighbours import sense
     from swarmshaper.protocols.ch4_arbitrary import _j_scores
     from swarmshaper.protocols.ch4_groups import local_points
 
     start, D = team(k)
     x, D = np.asarray(start, float), np.asarray(D, float)
     sc = thesis_scenario(k, "ch4-arbitrary")
-    prot = PROTOCOLS.get("ch4-arbitrary")(sc.formation, sc.protocol_options)
+    prot = make_brain(sc)
     links = sense(x, sc.sensing)
     prefer = groups = own_true = 0
     for i in range(x.shape[0]):
         a, b = links.offsets[i], links.offsets[i + 1]
-        v = LocalView(i, -1, links.displacement[a:b], np.arange(b - a), np.full(b - a, -1))
+        v = LocalView.make(links.displacement[a:b], own_id=i)
         own, mapped = prot.map_neighbourhood(v)
         own_true += own == i
         ids = np.concatenate([[i], links.target[a:b]])

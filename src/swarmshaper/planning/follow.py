@@ -52,7 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmshaper.engine.two_wheeled import step
+from swarmshaper.engine.dynamics.two_wheeled import step
 from swarmshaper.errors import InputError
 from swarmshaper.planning.path import Path
 

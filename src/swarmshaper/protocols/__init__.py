@@ -6,6 +6,13 @@ from swarmshaper.protocols import (  # noqa: F401
     ch2_most_neighbour,
     ch4_arbitrary,
 )
-from swarmshaper.protocols.base import PROTOCOLS, Decision, Protocol, ProtocolOptions
+from swarmshaper.protocols.base import (
+    PROTOCOLS,
+    Brain,
+    BrainContext,
+    Ch2Options,
+    Decision,
+    MapPointBrain,
+)
 
-__all__ = ["PROTOCOLS", "Decision", "Protocol", "ProtocolOptions"]
+__all__ = ["PROTOCOLS", "Brain", "BrainContext", "Ch2Options", "Decision", "MapPointBrain"]

@@ -1,41 +1,42 @@
-"""The protocol plug-in interface and its registry.
+"""The protocol registry and the map-point brain of Chapters 2 and 4.
 
-A protocol is the brain every robot runs.  The engine hands robot i only
-``batch.view(i)`` (a :class:`~swarmshaper.engine.localview.LocalView`) and
-robot i's own memory object; the protocol returns robot i's decision.
-Controllers may be evaluated for all robots at once from the stacked views
-(:class:`~swarmshaper.engine.localview.ViewBatch`), because each row of the
-batch is one robot's view.
+A protocol is a :class:`~swarmshaper.engine.brain.Brain` registered under the
+name scenario files use.  :class:`MapPointBrain` is the brain of the chapters
+whose robots each map themselves to a point of a finite objective map D: its
+claim is a map point, which Chapter 2 brains broadcast (their payload) and
+Chapter 4 brains keep to themselves.
 """
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
+from swarmshaper.engine.brain import Brain, BrainContext, Decision, Workspace
 from swarmshaper.engine.localview import LocalView, ViewBatch
+from swarmshaper.options import Positive, StrictModel, validate_options
 from swarmshaper.registry import Registry
 
-__all__ = ["PROTOCOLS", "Protocol", "Decision", "ProtocolOptions", "conflict_flags"]
+__all__ = [
+    "PROTOCOLS",
+    "Brain",
+    "BrainContext",
+    "Ch2Options",
+    "Decision",
+    "MapPointBrain",
+    "Workspace",
+    "conflict_flags",
+]
 
-PROTOCOLS: Registry[type[Protocol]] = Registry("protocol", "protocol")
-
-MEMORY_EXHAUSTED_POLICIES = ("reset", "stay")
+PROTOCOLS: Registry[type[Brain]] = Registry("protocol", "protocol")
 
 
-@dataclass(frozen=True)
-class ProtocolOptions:
-    """Options shared by the Chapter 2 protocols.
+class Ch2Options(StrictModel):
+    """Options of the Chapter 2 protocols (``[protocol_options]``).
 
     Attributes
     ----------
-    sensing_range
-        R (m), used by (2.9) and the set H of Protocol 2.3.2.
-    control_range
-        r (m) of the control neighbourhood and of (2.17).
     alpha
         The large constant of the ``|.|_c`` norm (2.13).
     on_memory_exhausted
@@ -43,83 +44,46 @@ class ProtocolOptions:
         (the thesis is silent): ``"reset"`` forgets its history except the
         points its neighbours hold now and chooses again; ``"stay"`` keeps
         its current point.  Occurrences are counted either way.
-    extra
-        Protocol-specific options from the scenario's ``[protocol_options]``.
     """
 
-    sensing_range: float
-    control_range: float
-    alpha: float = 1.0e6
-    on_memory_exhausted: str = "reset"
-    extra: dict[str, Any] = field(default_factory=dict)
+    alpha: Positive = 1.0e6
+    on_memory_exhausted: Literal["reset", "stay"] = "reset"
 
 
-@dataclass(frozen=True, slots=True)
-class Decision:
-    """A robot's protocol outcome for one activation.
+class MapPointBrain(Brain):
+    """A brain whose claim is a point of the objective map ``context.formation``."""
 
-    Attributes
-    ----------
-    point
-        The new map point, or ``None`` to keep the current one.
-    event
-        Short name of what happened (``"remap"``, ``"kept"``, ...).
-    memory_exhausted
-        True when the memory set left no admissible point.
-    """
+    claims: ClassVar[str | None] = "map point"
 
-    point: int | None
-    event: str
-    memory_exhausted: bool = False
+    def __init__(self, context: BrainContext, options: StrictModel | None = None) -> None:
+        super().__init__(context, options)
+        self.D = np.asarray(context.formation, dtype=float)
 
+    @classmethod
+    def build(
+        cls,
+        formation: np.ndarray,
+        *,
+        sensing_range: float,
+        control_range: float = 18.0,
+        dt: float = 0.01,
+        **options: Any,
+    ) -> MapPointBrain:
+        """Construct from plain values (Python use and tests); options are validated."""
+        ctx = BrainContext(
+            sensing_range=float(sensing_range),
+            control_range=float(control_range),
+            dt=float(dt),
+            formation=np.asarray(formation, dtype=float),
+        )
+        return cls(ctx, validate_options(cls.Options, options, "protocol_options"))
 
-class Protocol(ABC):
-    """Base class of the robots' brains.
+    def arrive(self, view: LocalView) -> int:
+        """The robot's first map point (each protocol its own reading)."""
+        raise NotImplementedError
 
-    Parameters
-    ----------
-    formation
-        ``(m, 2)`` the objective map D, stored by every robot (Remark 2.3.1).
-    options
-        Protocol options.
-    """
-
-    name: ClassVar[str] = ""
-    #: True only for the centralised baseline, which is given the world.
-    centralised: ClassVar[bool] = False
-    #: True when the robots broadcast their map points (Chapter 2).
-    uses_comms: ClassVar[bool] = True
-    #: True when the team must have exactly as many robots as formation points
-    #: and the formation must satisfy Assumption 4.3.1 (Chapter 4).
-    fixed_size_formation: ClassVar[bool] = False
-
-    def __init__(self, formation: np.ndarray, options: ProtocolOptions) -> None:
-        self.D = np.asarray(formation, dtype=float)
-        self.options = options
-
-    @abstractmethod
-    def initialise(self, view: LocalView) -> int:
-        """A robot's first map-point decision from its view at t0."""
-
-    def init_memory(self, view: LocalView) -> Any:
-        """A robot's memory at t0 (after the first broadcasts)."""
-        return None
-
-    def triggered(self, batch: ViewBatch, rng: np.random.Generator) -> np.ndarray:
-        """``(n,)`` which robots run their protocol this step (each from its own row).
-
-        ``rng`` serves protocols that trigger at random (Protocol 4.4.1).
-        """
-        return np.zeros(batch.n, dtype=bool)
-
-    def decide(self, view: LocalView, memory: Any) -> Decision:
-        """One activation of robot ``view.own_id``; may update its ``memory``."""
-        return Decision(None, "none")
-
-    @abstractmethod
-    def control(self, batch: ViewBatch, memories: list[Any]) -> np.ndarray:
-        """``(n, 2)`` every robot's command; robot i's row uses only its own rows of
-        ``batch`` and ``memories[i]``."""
+    def control(self, batch: ViewBatch, memories: list[Any], workspace: Workspace) -> np.ndarray:
+        raise NotImplementedError
 
 
 def conflict_flags(batch: ViewBatch) -> np.ndarray:
@@ -130,6 +94,6 @@ def conflict_flags(batch: ViewBatch) -> np.ndarray:
     np.ndarray
         ``(n,)`` bool.
     """
-    own = batch.own_points[batch.observer]
-    hit = (batch.neighbour_points == own) & (own >= 0)
+    own = batch.own_claims[batch.observer]
+    hit = (batch.messages == own) & (own >= 0)
     return np.bincount(batch.observer[hit], minlength=batch.n) > 0

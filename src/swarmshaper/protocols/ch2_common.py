@@ -8,7 +8,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from swarmshaper.engine.localview import LocalView, ViewBatch
-from swarmshaper.protocols.base import Protocol, conflict_flags
+from swarmshaper.protocols.base import Ch2Options, MapPointBrain, conflict_flags
 from swarmshaper.protocols.ch2_initialisation import initial_mapping
 from swarmshaper.protocols.controllers import displacement_consensus
 
@@ -44,16 +44,26 @@ def c_norm(residual: np.ndarray, same_point: np.ndarray, alpha: float) -> np.nda
     return np.where(same_point, alpha, np.linalg.norm(residual, axis=-1))
 
 
-class Ch2Protocol(Protocol):
-    """Initialisation (2.9), memory at t0, conflict checking (2.10), controller (2.6)."""
+class Ch2Protocol(MapPointBrain):
+    """Initialisation (2.9), memory at t0, conflict checking (2.10), controller (2.6).
 
-    def __init__(self, formation: np.ndarray, options) -> None:
-        super().__init__(formation, options)
+    Robots broadcast their map point (2.5): the payload is the claim.
+    """
+
+    Options = Ch2Options
+    payload = "map point"
+    #: (2.6) over the control neighbourhood (r) or, for the plus variants, every
+    #: sensed neighbour (None)
+    all_neighbours: bool = False
+
+    def __init__(self, context, options=None) -> None:
+        super().__init__(context, options)
         self._tree = cKDTree(self.D)
 
-    def initialise(self, view: LocalView) -> int:
+    def arrive(self, view: LocalView) -> int:
+        """Initialisation (2.9) from the robot's own sensed displacements."""
         own, _, _ = initial_mapping(
-            view.displacements, self.D, self.options.sensing_range, self._tree
+            view.displacements, self.D, self.context.sensing_range, self._tree
         )
         return own
 
@@ -63,16 +73,18 @@ class Ch2Protocol(Protocol):
         Read as the points the robot holds and hears at t0 (after the first
         broadcasts), i.e. d(G_{x_i}(R)) of (2.5).
         """
-        pts = view.neighbour_points
+        pts = view.messages
         held = {int(p) for p in pts[pts >= 0]}
-        held.add(view.own_point)
+        held.add(view.own_claim)
         return Ch2Memory(points=held)
 
     def triggered(self, batch: ViewBatch, rng: np.random.Generator) -> np.ndarray:
         return conflict_flags(batch)
 
-    def control(self, batch: ViewBatch, memories: list | None = None) -> np.ndarray:
-        return displacement_consensus(batch, self.D, self.options.control_range)
+    def control(self, batch: ViewBatch, memories=None, workspace=None) -> np.ndarray:
+        """(2.6) over the control neighbourhood (every sensed neighbour for ``-plus``)."""
+        r = None if self.all_neighbours else self.context.control_range
+        return displacement_consensus(batch, self.D, r)
 
     def _fallback(self, memory: Ch2Memory, held_now: set[int], compute) -> tuple[list[int], bool]:
         """Apply the memory-exhausted policy; ``compute()`` lists admissible points."""

@@ -22,8 +22,8 @@ def locate_conflict(view: LocalView, D: np.ndarray, alpha: float) -> int | None:
         (x'' = x_i); otherwise the row in ``view`` of the neighbour x'' that
         fits best and keeps the point.  Ties go to the lowest robot ID.
     """
-    pts = view.neighbour_points
-    own = view.own_point
+    pts = view.messages
+    own = view.own_claim
     known = pts >= 0
     w = known & (pts == own)  # (2.10) W
     if not w.any():
@@ -53,8 +53,8 @@ def resolve_conflict(
     control_range: float,
 ) -> list[int]:
     """(2.17) the admissible set E: unremembered points within r of a point held in X'."""
-    pts = view.neighbour_points
-    xp = (pts >= 0) & (pts != view.own_point)
+    pts = view.messages
+    xp = (pts >= 0) & (pts != view.own_claim)
     ref = D[np.unique(pts[xp])]
     free = np.array([d for d in range(D.shape[0]) if d not in memory_points], dtype=np.intp)
     if free.size == 0:
@@ -77,8 +77,8 @@ class ConflictProtocol(Ch2Protocol):
             return Decision(None, "no-reference")
         if winner == -1:
             return Decision(None, "kept")
-        pts = view.neighbour_points
-        own = view.own_point
+        pts = view.messages
+        own = view.own_claim
         xp = np.flatnonzero((pts >= 0) & (pts != own))
         # (2.14) X''' = X' + {x''}; (2.15) memory update with their points
         rows = np.concatenate([xp, [winner]])
@@ -86,7 +86,7 @@ class ConflictProtocol(Ch2Protocol):
         memory.points |= held_now
 
         def admissible() -> list[int]:
-            return resolve_conflict(view, self.D, memory.points, self.options.control_range)
+            return resolve_conflict(view, self.D, memory.points, self.context.control_range)
 
         cand, exhausted = self._fallback(memory, held_now, admissible)
         if not cand:
@@ -112,16 +112,12 @@ class ConflictPlusProtocol(ConflictProtocol):
     sensed neighbour (link type a) makes the whole sensing graph one rigid
     constraint: duplicates are driven together until conflict checking
     sees them.  Links whose map distance exceeds R push robots apart, which
-    can strand a robot early on; the anchor guard
-    (:func:`~swarmshaper.protocols.controllers.anchor_guard`) keeps each robot
-    within range of its map-nearest neighbour.  Mapping decisions are
-    Protocol 2.3.1's, unchanged.
+    can strand a robot early on; the ``anchor-guard`` safety stage
+    (:mod:`swarmshaper.engine.safety.anchor_guard`) keeps each robot within
+    range of its map-nearest neighbour.  Mapping decisions are Protocol
+    2.3.1's, unchanged.
     """
 
     name = "ch2-conflict-plus"
-
-    def control(self, batch, memories=None):
-        from swarmshaper.protocols.controllers import anchor_guard, displacement_consensus
-
-        u = displacement_consensus(batch, self.D, None)
-        return anchor_guard(batch, self.D, u, self.options.sensing_range)
+    all_neighbours = True
+    default_safety = ("anchor-guard",)

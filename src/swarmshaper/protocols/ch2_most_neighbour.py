@@ -53,7 +53,7 @@ def misalignment(view: LocalView, cand: np.ndarray, D: np.ndarray, r: float) -> 
     np.ndarray
         ``(len(cand),)``.
     """
-    pts = view.neighbour_points
+    pts = view.messages
     ok = pts >= 0
     disp = view.displacements[ok]
     dp = D[pts[ok]]
@@ -72,13 +72,13 @@ class MostNeighbourProtocol(Ch2Protocol):
     name = "ch2-most-neighbour"
 
     def decide(self, view: LocalView, memory: Ch2Memory) -> Decision:
-        pts = view.neighbour_points
-        own = view.own_point
+        pts = view.messages
+        own = view.own_claim
         if not ((pts >= 0) & (pts == own)).any():
             return Decision(None, "none")
         held = np.unique(np.concatenate([pts[pts >= 0], [own]]))
         held_now = {int(p) for p in held}
-        R = self.options.sensing_range
+        R = self.context.sensing_range
 
         def admissible() -> list[int]:
             return most_neighbour_candidates(held, own, self.D, memory.points, R)
@@ -88,7 +88,7 @@ class MostNeighbourProtocol(Ch2Protocol):
         if not cand:
             return Decision(None, "memory-exhausted-stay", memory_exhausted=True)
         cand_arr = np.asarray(cand, dtype=np.intp)
-        t = misalignment(view, cand_arr, self.D, self.options.control_range)  # (2.23)
+        t = misalignment(view, cand_arr, self.D, self.context.control_range)  # (2.23)
         new = int(cand_arr[np.lexsort((cand_arr, t))[0]])
         if new == own:
             return Decision(None, "kept", memory_exhausted=exhausted)
@@ -98,12 +98,8 @@ class MostNeighbourProtocol(Ch2Protocol):
 @PROTOCOLS.register("ch2-most-neighbour-plus")
 class MostNeighbourPlusProtocol(MostNeighbourProtocol):
     """Protocol 2.3.2 with the controller of ``ch2-conflict-plus`` (every sensed
-    neighbour, anchor guard); mapping decisions are Protocol 2.3.2's, unchanged."""
+    neighbour, ``anchor-guard`` stage); mapping decisions are Protocol 2.3.2's."""
 
     name = "ch2-most-neighbour-plus"
-
-    def control(self, batch, memories=None):
-        from swarmshaper.protocols.controllers import anchor_guard, displacement_consensus
-
-        u = displacement_consensus(batch, self.D, None)
-        return anchor_guard(batch, self.D, u, self.options.sensing_range)
+    all_neighbours = True
+    default_safety = ("anchor-guard",)

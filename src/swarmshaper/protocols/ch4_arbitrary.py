@@ -40,11 +40,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from pydantic import Field
 from scipy.optimize import linear_sum_assignment
 
+from swarmshaper.engine.brain import Workspace
+from swarmshaper.engine.keys import find_sorted
 from swarmshaper.engine.localview import LocalView, ViewBatch
-from swarmshaper.errors import InputError
-from swarmshaper.protocols.base import PROTOCOLS, Decision, Protocol
+from swarmshaper.options import StrictModel
+from swarmshaper.protocols.base import PROTOCOLS, Decision, MapPointBrain
 from swarmshaper.protocols.ch2_initialisation import initial_mapping
 from swarmshaper.protocols.ch4_groups import (
     formation_division,
@@ -53,13 +56,14 @@ from swarmshaper.protocols.ch4_groups import (
     own_control_partners,
 )
 from swarmshaper.protocols.ch4_mapping import is_compact_decision
-from swarmshaper.protocols.controllers import sum_rows
+from swarmshaper.protocols.controllers import sum_rows, unit_edge_control
 
 __all__ = [
     "ArbitraryProtocol",
     "ProbabilisticProtocol",
     "ArbitraryPlusProtocol",
     "Ch4Memory",
+    "EdgeStack",
     "EXACT_GROUP_SIZE",
     "unit_edge_control",
 ]
@@ -98,42 +102,60 @@ class Ch4Memory:
     lock_age: int = 0
 
 
-def unit_edge_control(observer: np.ndarray, phi: np.ndarray, n: int) -> tuple[np.ndarray, float]:
-    """(4.8) ``u_i = sum phi / |phi|`` over robot i's edges, zero-length edges guarded.
+class EdgeStack:
+    """Every robot's remembered control edges, stacked for the vectorised (4.8).
 
-    Returns
-    -------
-    u, norm_sum
-        ``(n, 2)`` commands and the norm sum of the edge errors (Figure 4.6).
+    A team-wide cache in the engine's :class:`~swarmshaper.engine.brain.Workspace`:
+    rows ``(observer uid, track label, desired d_j - d_i)``, ordered by
+    observer uid and, within one robot, in its memory's order.  After each
+    decision phase only the robots whose memory changed are re-read
+    (:meth:`update`), so a quiet step costs no Python work per robot.
     """
-    norm = np.sqrt(np.einsum("ij,ij->i", phi, phi))
-    live = norm > _EPS
-    unit = np.zeros_like(phi)
-    unit[live] = phi[live] / norm[live, None]
-    return sum_rows(observer, unit, n), float(norm.sum())
 
+    def __init__(self) -> None:
+        self.obs_uid = np.empty(0, dtype=np.int64)
+        self.labels = np.empty(0, dtype=np.int64)
+        self.desired = np.empty((0, 2))
+        self.built = False
 
-def match_edges(
-    batch: ViewBatch, obs: np.ndarray, lab: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Find each remembered edge ``(robot obs[e], track label lab[e])`` in this step's views.
+    def update(self, uid: np.ndarray, rows: np.ndarray, memories: list[Any]) -> None:
+        """Replace the edges of ``rows`` (``uid`` the batch's uids) by their memories'."""
+        if not self.built:
+            rows = np.arange(uid.size)
+            self.built = True
+        if rows.size == 0:
+            return
+        mems = [memories[int(r)] for r in rows]
+        counts = [0 if m is None else m.labels.size for m in mems]
+        new_obs = np.repeat(uid[rows], counts)
+        new_lab = np.concatenate([m.labels for m in mems if m is not None] or [new_obs])
+        new_des = np.concatenate(
+            [m.desired for m in mems if m is not None] or [np.empty((0, 2))]
+        ).reshape(-1, 2)
+        keep = ~np.isin(self.obs_uid, uid[rows])
+        obs = np.concatenate([self.obs_uid[keep], new_obs])
+        order = np.argsort(obs, kind="stable")
+        self.obs_uid = obs[order]
+        self.labels = np.concatenate([self.labels[keep], new_lab.astype(np.int64)])[order]
+        self.desired = np.concatenate([self.desired[keep], new_des])[order]
 
-    Returns
-    -------
-    hit, rows
-        ``(q,)`` bool: the edge's neighbour is still sensed; the batch row of each
-        hit edge.
-    """
-    big = np.int64(1) << 40
-    row_keys = batch.observer.astype(np.int64) * big + batch.neighbour_ids
-    order = np.argsort(row_keys, kind="stable")
-    sk = row_keys[order]
-    ek = obs * big + lab
-    if sk.size == 0:
-        return np.zeros(ek.size, dtype=bool), np.empty(0, dtype=np.intp)
-    pos = np.minimum(np.searchsorted(sk, ek), sk.size - 1)
-    hit = sk[pos] == ek
-    return hit, order[pos[hit]]
+    def match(self, batch: ViewBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The stacked edges still sensed this step.
+
+        Returns
+        -------
+        obs, rows, desired
+            ``(h,)`` observer row and batch link row of each edge whose
+            neighbour (by track label) is still sensed, and its desired displacement.
+        """
+        if self.obs_uid.size == 0 or batch.observer.size == 0:
+            return np.empty(0, np.intp), np.empty(0, np.intp), np.empty((0, 2))
+        big = np.int64(1) << 40
+        obs_row = np.searchsorted(batch.uid, self.obs_uid)
+        row_keys = batch.observer.astype(np.int64) * big + batch.neighbour_ids
+        order = np.argsort(row_keys, kind="stable")
+        hit, pos = find_sorted(row_keys[order], obs_row * big + self.labels)
+        return obs_row[hit], order[pos[hit]], self.desired[hit]
 
 
 def _perms(s: int) -> np.ndarray:
@@ -151,19 +173,41 @@ def _j_scores(x: np.ndarray, dsets: np.ndarray) -> np.ndarray:
     return np.einsum("abk,cabk->c", ux, ud)
 
 
-class _Ch4Base(Protocol):
-    """Shared machinery: division U D, memory, vectorised (4.8)."""
+class Ch4Options(StrictModel):
+    """``ch4-arbitrary`` has no options."""
 
-    uses_comms = False
-    fixed_size_formation = True
 
-    def __init__(self, formation: np.ndarray, options) -> None:
-        super().__init__(formation, options)
-        self.R = float(options.sensing_range)
+class ProbabilisticOptions(StrictModel):
+    """``ch4-probabilistic``: the activation probability (= 1 - the thesis's p)."""
+
+    activation_probability: float = Field(gt=0, le=1)
+
+
+class PlusOptions(StrictModel):
+    """``ch4-arbitrary-plus`` options; see :class:`ArbitraryPlusProtocol`."""
+
+    activation_probability: float = Field(1.0, gt=0, le=1)
+    gather: bool = True
+    hysteresis: float = Field(1.0, ge=0, le=1)
+    lock_radius: float = Field(0.5, gt=0, le=1)
+    dwell_steps: int = Field(200, ge=0, le=10**7)
+
+
+class _Ch4Base(MapPointBrain):
+    """Shared machinery: division U D, memory, vectorised (4.8).
+
+    Robots cannot communicate (no payload); each robot's claim is its own
+    point (4.15), kept to itself and read only by the measures.
+    """
+
+    Options = Ch4Options
+    fixed_team = True
+
+    def __init__(self, context, options=None) -> None:
+        super().__init__(context, options)
+        self.R = float(context.sensing_range)
         self._division: dict[int, list[tuple[int, ...]]] = {}
         self._perm_cache: dict[int, np.ndarray] = {}
-        self.edge_norm_sum = 0.0
-        self._stack: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def division(self, size: int) -> list[tuple[int, ...]]:
         """U^size D (4.6), computed on first use: only sizes that groups take are built."""
@@ -178,7 +222,7 @@ class _Ch4Base(Protocol):
         """``own point, [(group members, their points), ...]`` for one robot."""
         raise NotImplementedError
 
-    def initialise(self, view: LocalView) -> int:
+    def arrive(self, view: LocalView) -> int:
         own, _ = self.map_neighbourhood(view)
         return own
 
@@ -210,7 +254,6 @@ class _Ch4Base(Protocol):
         if changed:
             memory.valid += 1
             memory.labels, memory.desired = lab, des
-            self._stack = None
         old = memory.own
         memory.own = own
         if own != old:
@@ -218,28 +261,20 @@ class _Ch4Base(Protocol):
         return Decision(None, "valid" if changed else "none")
 
     # -- control -----------------------------------------------------------------
-    def edge_errors(self, batch: ViewBatch, memories: list[Any]) -> tuple[np.ndarray, np.ndarray]:
-        """Each remembered edge still sensed: ``(robot, phi)`` with
-        ``phi = (x_j - x_i) - (d_j - d_i)``; records their norm sum (Figure 4.6)."""
-        if self._stack is None:  # rebuilt only after a decision changed some memory
-            obs = np.concatenate(
-                [np.full(m.labels.size, i, dtype=np.int64) for i, m in enumerate(memories)]
-                or [np.empty(0, dtype=np.int64)]
-            )
-            lab = np.concatenate([m.labels for m in memories] or [obs])
-            des = np.concatenate([m.desired for m in memories] or [np.empty((0, 2))])
-            self._stack = (obs, lab, des)
-        obs, lab, des = self._stack
-        if obs.size == 0:
-            self.edge_norm_sum = 0.0
-            return obs, np.empty((0, 2))
-        hit, rows = match_edges(batch, obs, lab)
-        phi = batch.displacements[rows] - des[hit]
-        self.edge_norm_sum = float(np.sqrt(np.einsum("ij,ij->i", phi, phi)).sum())
-        return obs[hit], phi
+    def edge_errors(
+        self, batch: ViewBatch, memories: list[Any], workspace: Workspace
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Each remembered edge still sensed: ``(row, phi)`` with
+        ``phi = (x_j - x_i) - (d_j - d_i)``; reports their norm sum (Figure 4.6)."""
+        stack = workspace.get("ch4-edges", EdgeStack)
+        stack.update(batch.uid, workspace.changed, memories)
+        obs, rows, des = stack.match(batch)
+        phi = batch.displacements[rows] - des
+        workspace.reports["edge_norm_sum"] = float(np.sqrt(np.einsum("ij,ij->i", phi, phi)).sum())
+        return obs, phi
 
-    def control(self, batch: ViewBatch, memories: list[Any]) -> np.ndarray:
-        obs, phi = self.edge_errors(batch, memories)
+    def control(self, batch: ViewBatch, memories: list[Any], workspace: Workspace) -> np.ndarray:
+        obs, phi = self.edge_errors(batch, memories, workspace)
         return unit_edge_control(obs, phi, batch.n)[0]  # (4.8)
 
     def _perms_of(self, s: int) -> np.ndarray:
@@ -293,7 +328,7 @@ class ArbitraryProtocol(_Ch4Base):
 
     def map_neighbourhood(self, view: LocalView):
         x_all = local_points(view.displacements)
-        groups = mutual_neighbour_groups(view.displacements, self.R)
+        groups = mutual_neighbour_groups(view.displacements, self.R, check_range=False)
         decided: list[tuple[np.ndarray, np.ndarray]] = []
         for g in groups:
             cand, j = self._group_candidates(x_all[g])
@@ -330,13 +365,11 @@ class ProbabilisticProtocol(ArbitraryProtocol):
     """Protocol 4.4.1: Protocol 4.3.1 run at each step with ``activation_probability``."""
 
     name = "ch4-probabilistic"
+    Options = ProbabilisticOptions
 
-    def __init__(self, formation: np.ndarray, options) -> None:
-        super().__init__(formation, options)
-        p = options.extra.get("activation_probability")
-        if p is None or not (0.0 < float(p) <= 1.0):
-            raise InputError("activation_probability", "ch4-probabilistic needs a value in (0, 1]")
-        self.p = float(p)
+    def __init__(self, context, options=None) -> None:
+        super().__init__(context, options)
+        self.p = float(self.options.activation_probability)
 
     def triggered(self, batch: ViewBatch, rng: np.random.Generator) -> np.ndarray:
         return rng.random(batch.n) < self.p
@@ -406,21 +439,20 @@ class ArbitraryPlusProtocol(_Ch4Base):
     """
 
     name = "ch4-arbitrary-plus"
+    Options = PlusOptions
 
-    def __init__(self, formation: np.ndarray, options) -> None:
-        super().__init__(formation, options)
+    def __init__(self, context, options=None) -> None:
+        super().__init__(context, options)
         from scipy.spatial import cKDTree
 
+        o = self.options
         self._tree = cKDTree(self.D)
-        p = options.extra.get("activation_probability", 1.0)
-        if not (0.0 < float(p) <= 1.0):
-            raise InputError("activation_probability", "must be in (0, 1]")
-        self.p = float(p)
-        self.gather = bool(options.extra.get("gather", True))
-        self.hysteresis = float(options.extra.get("hysteresis", 1.0))
-        self.lock_radius = float(options.extra.get("lock_radius", 0.5)) * self.R
+        self.p = float(o.activation_probability)
+        self.gather = bool(o.gather)
+        self.hysteresis = float(o.hysteresis)
+        self.lock_radius = float(o.lock_radius) * self.R
         # the dwell is 200 steps' worth of activations (2 s at dt = 0.01 s)
-        self.dwell = max(1, round(int(options.extra.get("dwell_steps", 200)) * self.p))
+        self.dwell = max(1, round(int(o.dwell_steps) * self.p))
 
     def triggered(self, batch: ViewBatch, rng: np.random.Generator) -> np.ndarray:
         if self.p >= 1.0:
@@ -499,14 +531,13 @@ class ArbitraryPlusProtocol(_Ch4Base):
         if changed:
             memory.valid += 1
             memory.labels, memory.points, memory.desired = lab, pts, des
-            self._stack = None
         old, memory.own = memory.own, own
         if own != old:
             return Decision(own, "remap")
         return Decision(None, "valid" if changed else "none")
 
-    def control(self, batch: ViewBatch, memories: list[Any]) -> np.ndarray:
-        obs, phi = self.edge_errors(batch, memories)
+    def control(self, batch: ViewBatch, memories: list[Any], workspace: Workspace) -> np.ndarray:
+        obs, phi = self.edge_errors(batch, memories, workspace)
         n = batch.n
         count = np.bincount(obs, minlength=n) + 1.0  # the robot itself
         return sum_rows(obs, phi, n) / count[:, None]

@@ -36,6 +36,7 @@ from functools import cache
 import numpy as np
 
 from swarmshaper.errors import InputError
+from swarmshaper.protocols.controllers import unit_edge_control
 
 __all__ = [
     "DIVISION_RULES",
@@ -172,7 +173,9 @@ def local_points(displacements: np.ndarray) -> np.ndarray:
     return np.vstack([np.zeros((1, 2)), disp])
 
 
-def mutual_neighbour_groups(displacements: np.ndarray, R: float) -> list[np.ndarray]:
+def mutual_neighbour_groups(
+    displacements: np.ndarray, R: float, *, check_range: bool = True
+) -> list[np.ndarray]:
     """(4.2) The exclusive mutual neighbour groups G_k^i of one robot.
 
     Read as the maximal cliques that contain the robot in the graph over the
@@ -192,6 +195,10 @@ def mutual_neighbour_groups(displacements: np.ndarray, R: float) -> list[np.ndar
         length at most ``R``.
     R
         Sensing range (m), ``> 0``.
+    check_range
+        Refuse displacements longer than R (a caller's mistake).  Brains pass
+        False: a noisy sensor reading may lie beyond R (sensor data is never
+        bad input), and the robot is in range of every neighbour it senses.
 
     Returns
     -------
@@ -211,8 +218,8 @@ def mutual_neighbour_groups(displacements: np.ndarray, R: float) -> list[np.ndar
     if not (np.isfinite(R) and R > 0):
         raise InputError("R", "must be a positive number")
     lengths = np.hypot(disp[:, 0], disp[:, 1])
-    far = np.flatnonzero(lengths > R * (1.0 + _RANGE_SLACK))
-    if far.size:
+    far = np.flatnonzero(lengths > R * (1.0 + _RANGE_SLACK)) if check_range else []
+    if len(far):
         j = int(far[0])
         raise InputError(
             "displacements",
@@ -576,7 +583,7 @@ def own_control_partners(
 
 
 def ch4_control(
-    displacements_edges: np.ndarray, desired_edges: np.ndarray, *, eps: float = 1e-12
+    displacements_edges: np.ndarray, desired_edges: np.ndarray, *, eps: float = 1e-9
 ) -> np.ndarray:
     """(4.8) One robot's command: the sum of unit edge errors over its control edges.
 
@@ -607,9 +614,5 @@ def ch4_control(
     if x.shape != d.shape:
         raise InputError("desired_edges", f"must match displacements_edges {x.shape}")
     phi = x - d  # phi_j^{i,k} of (4.8)
-    norm = np.hypot(phi[:, 0], phi[:, 1])
-    live = norm > eps
-    u = np.zeros(2)
-    if np.any(live):
-        u = (phi[live] / norm[live, None]).sum(axis=0)
-    return u
+    u, _ = unit_edge_control(np.zeros(phi.shape[0], dtype=np.intp), phi, 1, eps=eps)
+    return u[0]

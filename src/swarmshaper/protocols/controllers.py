@@ -6,7 +6,7 @@ import numpy as np
 
 from swarmshaper.engine.localview import ViewBatch
 
-__all__ = ["displacement_consensus", "sum_rows"]
+__all__ = ["displacement_consensus", "sum_rows", "unit_edge_control"]
 
 
 def sum_rows(observer: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
@@ -41,8 +41,8 @@ def displacement_consensus(
         ``(n, 2)`` commands.
     """
     n = batch.n
-    own = batch.own_points[batch.observer]
-    pts = batch.neighbour_points
+    own = batch.own_claims[batch.observer]
+    pts = batch.messages
     ok = (pts >= 0) & (own >= 0)
     rows = np.flatnonzero(ok)
     dd = D[pts[rows]] - D[own[rows]]
@@ -54,45 +54,34 @@ def displacement_consensus(
     return sum_rows(batch.observer[rows], err, n)
 
 
-def anchor_guard(
-    batch: ViewBatch, D: np.ndarray, u: np.ndarray, sensing_range: float, rho: float = 0.9
-) -> np.ndarray:
-    """Keep every robot within range of its map-nearest sensed neighbour (improvement).
+def unit_edge_control(
+    observer: np.ndarray, phi: np.ndarray, n: int, eps: float = 1e-9
+) -> tuple[np.ndarray, float]:
+    """(4.8) ``u_i = sum phi / |phi|`` over robot i's control edges.
 
-    Each robot picks, among its sensed neighbours with a known point, the
-    one whose map point is nearest its own (its anchor).  Past ``rho * R``
-    a radial pull toward the anchor is added that grows to twice the
-    robot's consensus command plus 1 m/s at ``R``, so the robot's motion
-    points back toward the anchor before the link breaks.  In the
-    objective formation the anchor lies at the map-nearest distance (within
-    r of a connected map), so the guard is silent there.
+    The one implementation of (4.8): the Chapter 4 brains call it on their
+    stacked edges, and :func:`~swarmshaper.protocols.ch4_groups.ch4_control`
+    on one robot's edges.
+
+    Parameters
+    ----------
+    observer
+        ``(q,)`` the row each edge belongs to.
+    phi
+        ``(q, 2)`` edge errors ``(x_j - x_i) - (d_j - d_i)``.
+    n
+        Number of rows.
+    eps
+        Edges whose error is at most ``eps`` (m) long contribute 0: the guard of
+        the zero-length edge (no NaN).
 
     Returns
     -------
-    np.ndarray
-        ``(n, 2)`` the guarded commands.
+    u, norm_sum
+        ``(n, 2)`` commands and the norm sum of the edge errors (Figure 4.6).
     """
-    own = batch.own_points[batch.observer]
-    pts = batch.neighbour_points
-    rows = np.flatnonzero((pts >= 0) & (own >= 0))
-    if rows.size == 0:
-        return u
-    dd = D[pts[rows]] - D[own[rows]]
-    mapdist = np.einsum("ij,ij->i", dd, dd)
-    obs = batch.observer[rows]
-    order = np.lexsort((mapdist, obs))
-    first = order[np.r_[True, obs[order][1:] != obs[order][:-1]]]
-    a_rows = rows[first]
-    a_obs = obs[first]
-    disp = batch.displacements[a_rows]
-    dist = np.sqrt(np.einsum("ij,ij->i", disp, disp))
-    excess = (dist - rho * sensing_range) / ((1.0 - rho) * sensing_range)
-    act = excess > 0
-    if not act.any():
-        return u
-    out = u.copy()
-    i = a_obs[act]
-    speed = np.sqrt(np.einsum("ij,ij->i", u[i], u[i]))
-    gain = np.minimum(excess[act], 1.0) * 2.0 * (speed + 1.0)
-    out[i] += (gain / np.maximum(dist[act], 1e-12))[:, None] * disp[act]
-    return out
+    norm = np.sqrt(np.einsum("ij,ij->i", phi, phi))
+    live = norm > eps
+    unit = np.zeros_like(phi)
+    unit[live] = phi[live] / norm[live, None]
+    return sum_rows(observer, unit, n), float(norm.sum())

@@ -1,0 +1,76 @@
+"""Safety stages: filters every command passes through, in order, before the plant.
+
+A stage is part of each robot's onboard stack, so it sees only the robot's
+own view (the stacked :class:`~swarmshaper.engine.localview.ViewBatch`, one
+row per robot) and the command its brain produced; it returns the command it
+lets through and which robots it changed.  Stages are registered by the names
+``[[safety]] stage = ...`` uses, each with its own validated options; a brain
+may declare stages it always needs (``default_safety``), which run first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from swarmshaper.engine.localview import ViewBatch
+from swarmshaper.options import NoOptions, StrictModel
+from swarmshaper.registry import Registry
+
+__all__ = ["SAFETY", "SafetyContext", "SafetyStage"]
+
+
+@dataclass(frozen=True)
+class SafetyContext:
+    """What every robot's safety stage knows of the set-up.
+
+    Attributes
+    ----------
+    sensing_range
+        R (m).
+    dt
+        Step (s).
+    formation
+        ``(m, 2)`` the objective map (map-point brains), or ``(0, 2)``.
+    radius
+        The robots' body radius (m), 0 for points.
+    """
+
+    sensing_range: float
+    dt: float
+    formation: np.ndarray
+    radius: float = 0.0
+
+
+class SafetyStage:
+    """Base of the safety stages.
+
+    Parameters
+    ----------
+    context
+        Set-up facts.
+    options
+        An instance of :attr:`Options`.
+    """
+
+    name: ClassVar[str] = ""
+    Options: ClassVar[type[StrictModel]] = NoOptions
+    #: the command kind the stage filters: ``"velocity"`` or ``"wheels"``
+    acts_on: ClassVar[str] = "velocity"
+
+    def __init__(self, context: SafetyContext, options: StrictModel | None = None) -> None:
+        self.context = context
+        self.options = options if options is not None else self.Options()
+
+    def apply(
+        self, batch: ViewBatch, command: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(n, 2)`` filtered commands and ``(n,)`` bool: which rows were changed."""
+        raise NotImplementedError
+
+
+SAFETY: Registry[type[SafetyStage]] = Registry("safety stage", "safety.stage")
+
+from swarmshaper.engine.safety import anchor_guard, separation  # noqa: E402, F401

@@ -1,0 +1,76 @@
+"""Sensors: what a robot can measure, registered by name (``[sensing] extra``).
+
+The neighbour sensor (:mod:`.neighbours`) is always present: displacements to
+the robots within the sensing range R.  Other sensors are plug-ins a brain
+asks for (:attr:`~swarmshaper.engine.brain.Brain.sensors`) or a scenario adds:
+
+``leaders``
+    displacement to every leader, at any range (Chapter 5);
+``borders``
+    displacement to the nearest point of each arena wall within range;
+``localisation``
+    the robot's own pose in the arena frame, from an overhead camera or a
+    similar localisation system (Chapter 6's path follower and the lab).  It
+    is the one sensor that reports an absolute pose; only brains that declare
+    it receive it, in a :class:`~swarmshaper.engine.localview.LocalisedView`.
+
+Each sensor fills its part of the stacked views; none gives a brain the world.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from swarmshaper.options import NoOptions, StrictModel
+from swarmshaper.registry import Registry
+
+__all__ = ["SENSORS", "Sensor", "SensorContext"]
+
+
+class SensorContext:
+    """What a sensor may read: the world's true state, this step.
+
+    Attributes
+    ----------
+    positions
+        ``(n, 2)``.
+    heading
+        ``(n,)`` or None.
+    role
+        ``(n,)`` role codes.
+    arena
+        ``(xmin, ymin, xmax, ymax)`` or None.
+    """
+
+    __slots__ = ("positions", "heading", "role", "arena")
+
+    def __init__(self, positions, heading, role, arena) -> None:
+        self.positions = positions
+        self.heading = heading
+        self.role = role
+        self.arena = arena
+
+
+class Sensor:
+    """Base of the optional sensors.
+
+    ``read`` returns a dict of arrays that the view builder stores on the
+    stacked views under the same names.
+    """
+
+    name: ClassVar[str] = ""
+    Options: ClassVar[type[StrictModel]] = NoOptions
+
+    def __init__(self, options: StrictModel | None = None, sensing_range: float = np.inf) -> None:
+        self.options = options if options is not None else self.Options()
+        self.sensing_range = sensing_range
+
+    def read(self, ctx: SensorContext, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        raise NotImplementedError
+
+
+SENSORS: Registry[type[Sensor]] = Registry("sensor", "sensing.extra")
+
+from swarmshaper.engine.sensors import borders, leaders, localisation  # noqa: E402, F401

@@ -1,0 +1,34 @@
+"""Measures of a run, one module per concern.
+
+``assignment``
+    formation error, one-to-one, the degree of d(X), t_m, t_s and the time to
+    convergence (Chapters 2 and 4).
+``control``
+    mean and max command size.
+``control_edges``
+    the norm sum of the control-edge errors brains report (Chapters 3-4).
+``connectivity``
+    whether the sensing graph stayed connected.
+``bodies``
+    minimum separation between robots (centres and bodies) and collisions.
+``paths``
+    the distance each robot travelled.
+
+Measures are omniscient and never steer a run; stop rules read them.
+"""
+
+from swarmshaper.measures.assignment import AssignmentMeasure
+from swarmshaper.measures.bodies import BodiesMeasure
+from swarmshaper.measures.connectivity import ConnectivityMeasure, is_connected
+from swarmshaper.measures.control import ControlEdgeMeasure, ControlMeasure
+from swarmshaper.measures.paths import PathMeasure
+
+__all__ = [
+    "AssignmentMeasure",
+    "BodiesMeasure",
+    "ConnectivityMeasure",
+    "ControlEdgeMeasure",
+    "ControlMeasure",
+    "PathMeasure",
+    "is_connected",
+]
