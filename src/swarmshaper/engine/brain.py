@@ -84,13 +84,14 @@ class Workspace:
         ``(c,)`` rows whose memory the last decision phase changed (a decision
         other than ``"none"``); brains update their caches for these rows only.
     reports
-        Scalars a brain reports for the measures (e.g. ``edge_norm_sum``).
+        Values a brain reports for the measures this step (e.g. the scalar
+        ``edge_norm_sum``, or a path follower's target points).
     """
 
     def __init__(self) -> None:
         self._caches: dict[str, Any] = {}
         self.changed = np.empty(0, dtype=np.intp)
-        self.reports: dict[str, float] = {}
+        self.reports: dict[str, Any] = {}
 
     def get(self, name: str, factory) -> Any:
         """The cache ``name``, created by ``factory()`` on first use."""
@@ -174,7 +175,9 @@ class Brain(ABC):
         self, batch: ViewBatch, memories: list[Any], workspace: Workspace
     ) -> np.ndarray:
         """``(n, 2)`` every row's command; row i uses only its own rows of
-        ``batch`` and ``memories[i]``."""
+        ``batch`` and ``memories[i]``.  A controller with state of its own (a
+        path follower's progress) keeps it in the robot's memory and may
+        update it here."""
 
     def assign(self, positions: np.ndarray) -> np.ndarray:
         """Omniscient baselines only: claims from the world at t0."""

@@ -52,7 +52,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmshaper.engine.dynamics.two_wheeled import step
 from swarmshaper.errors import InputError
 from swarmshaper.planning.path import Path
 
@@ -240,49 +239,53 @@ def follow_path(
     if max_time is None:
         max_time = 20.0 + 5.0 * total / (0.5 * params.v_up)
     n_steps = int(np.ceil(max_time / params.tau))
+    return _follow_on_engine(poly, goal, params, float(initial_heading), n_steps)
 
-    pose = np.array([poly[0, 0], poly[0, 1], initial_heading])
-    wheels = np.zeros(2)
-    e_prev = np.array([np.cos(pose[2]), np.sin(pose[2])])
-    idx = 0
-    reach = 2.0 * params.lookahead + params.v_up * params.tau + 1.0  # forward search span
-    poses, speeds, targets = [pose.copy()], [], []
-    reached = bool(np.hypot(*(pose[:2] - goal)) <= params.goal_tolerance)
-    k = 0
-    while not reached and k < n_steps:
-        # progress along the path: nearest vertex ahead of the previous projection
-        hi = max(int(np.searchsorted(s_cum, s_cum[idx] + reach)) + 1, idx + 2)
-        hi = min(hi, len(poly))
-        d = np.hypot(*(poly[idx:hi] - pose[:2]).T)
-        idx += int(np.argmin(d))
-        s_t = s_cum[idx] + params.lookahead
-        if s_t >= total:
-            q1 = goal
-        else:
-            j = int(np.searchsorted(s_cum, s_t)) - 1
-            f = (s_t - s_cum[j]) / max(seg[j], 1e-300)
-            q1 = poly[j] + f * (poly[j + 1] - poly[j])
-        v = q1 - pose[:2]
-        nv = float(np.hypot(*v))
-        e = v / nv if nv > 0 else np.zeros(2)  # (6.2) e(k)
-        e_r = np.array([np.cos(pose[2]), np.sin(pose[2])])
-        wheels = wheel_law(wheels, e_prev, e_r, e, params)
-        speeds.append(wheels.copy())
-        targets.append(q1.copy())
-        e_prev = e_r
-        pose = step(pose, wheels, params.radius, params.tau)  # (6.1)
-        poses.append(pose.copy())
-        k += 1
-        reached = bool(np.hypot(*(pose[:2] - goal)) <= params.goal_tolerance)
-    poses_a = np.array(poses)
-    speeds.append(wheels.copy())
-    targets.append(goal.copy())
+
+def _follow_on_engine(
+    poly: np.ndarray, goal: np.ndarray, params: FollowParams, heading: float, n_steps: int
+) -> FollowResult:
+    """One robot, one brain (:class:`~swarmshaper.planning.follower.PathFollower`),
+    the engine's two-wheeled model (6.1) and the ``goal-reached`` stop."""
+    from swarmshaper.engine.brain import BrainContext
+    from swarmshaper.engine.dynamics.two_wheeled import TwoWheeled
+    from swarmshaper.engine.sensors.neighbours import SensingParams
+    from swarmshaper.engine.simulation import EngineParams, Simulation
+    from swarmshaper.engine.stop import StopParams
+    from swarmshaper.planning.follower import GoalMeasure, PathFollower, PolylinePath
+
+    dyn = TwoWheeled(
+        TwoWheeled.Options(wheel_base=2.0 * params.radius, initial_heading=heading)
+    )
+    brain = PathFollower(
+        BrainContext(sensing_range=1.0, dt=params.tau), PolylinePath(poly, goal), params
+    )
+    goal_m = GoalMeasure(goal, params.goal_tolerance)
+    sim = Simulation(
+        poly[:1],
+        brain,
+        sensing=SensingParams(1.0),
+        rng=np.random.default_rng(0),
+        engine=EngineParams(dt=params.tau, record_every=1),
+        stop=StopParams(rule="goal-reached", t_max=n_steps * params.tau),
+        dynamics=dyn,
+        measures=[goal_m],
+        meta={"scenario": "path-following", "protocol": brain.name},
+    )
+    out = sim.run()
+    rec = out.recording
+    poses_a = np.column_stack([rec.sample_pos, rec.sample_heading])
+    wheels = rec.sample_wheels
+    speeds = np.vstack([wheels[1:], wheels[-1:]])
+    steps = out.steps
+    targets = np.vstack([np.asarray(goal_m.targets[:steps]).reshape(-1, 2), goal[None]])
     t = params.tau * np.arange(len(poses_a))
+    reached = goal_m.reached
     return FollowResult(
         t=t,
         poses=poses_a,
-        wheel_speeds=np.array(speeds),
-        targets=np.array(targets),
+        wheel_speeds=speeds,
+        targets=targets,
         tracking_error=polyline_distance(poses_a[:, :2], poly),
         reached=reached,
         time_to_goal=float(t[-1]) if reached else float("nan"),

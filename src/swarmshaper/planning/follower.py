@@ -1,0 +1,147 @@
+"""Chapter 6's path follower as a brain on the engine (Section 6.5).
+
+The robot of (6.1) follows a planned polyline with the wheel law (6.2)
+(:func:`~swarmshaper.planning.follow.wheel_law`).  It is a brain like any
+other: each step it receives its :class:`~swarmshaper.engine.localview.LocalisedView`
+(its own pose from the ``localisation`` sensor, which Chapter 6 assumes, and
+its wheel speeds) and its memory (its progress along the path and its heading
+one period ago), and returns the next wheel speeds.  The two-wheeled dynamics
+plug-in moves it, the ``goal`` measure says when it arrived.  So path
+following runs in the same loop as the swarms, and the robot can be given
+limits, a dead zone or a delay like any two-wheeled robot.
+
+Choice of ``Q_1(k)``: see :mod:`swarmshaper.planning.follow`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from swarmshaper.engine.brain import Brain, BrainContext, Workspace
+from swarmshaper.engine.localview import ViewBatch
+from swarmshaper.engine.measure import Frame, Measure
+
+__all__ = ["FollowMemory", "GoalMeasure", "PathFollower", "PolylinePath"]
+
+
+class PolylinePath:
+    """A path sampled as a polyline, with arc lengths, for progress lookups."""
+
+    def __init__(self, polyline: np.ndarray, goal: np.ndarray) -> None:
+        poly = np.asarray(polyline, dtype=float)
+        self.poly = poly
+        self.seg = np.hypot(*np.diff(poly, axis=0).T)
+        self.s_cum = np.concatenate([[0.0], np.cumsum(self.seg)])
+        self.total = float(self.s_cum[-1])
+        self.goal = np.asarray(goal, dtype=float)
+
+
+@dataclass
+class FollowMemory:
+    """The follower's controller state.
+
+    Attributes
+    ----------
+    idx
+        Index of the polyline vertex nearest the robot, searched forward only.
+    e_prev
+        ``(2,)`` heading vector one period ago (for the measured rotation of (6.2)).
+    """
+
+    idx: int
+    e_prev: np.ndarray
+
+
+class PathFollower(Brain):
+    """(6.2) on a polyline; ``params`` is a :class:`~swarmshaper.planning.follow.FollowParams`.
+
+    Every robot of the role follows the same path.
+    """
+
+    name = "ch6-path-follower"
+    command = "wheels"
+    sensors = ("localisation",)
+
+    def __init__(self, context: BrainContext, path: PolylinePath, params: Any) -> None:
+        super().__init__(context)
+        self.path = path
+        self.params = params
+
+    def init_memory(self, view) -> FollowMemory:
+        h = view.pose[2]
+        return FollowMemory(idx=0, e_prev=np.array([np.cos(h), np.sin(h)]))
+
+    def _target(self, pose: np.ndarray, mem: FollowMemory) -> np.ndarray:
+        """Advance the progress index and return ``Q_1(k)``."""
+        p, path = self.params, self.path
+        poly, s_cum = path.poly, path.s_cum
+        reach = 2.0 * p.lookahead + p.v_up * p.tau + 1.0  # forward search span
+        idx = mem.idx
+        hi = max(int(np.searchsorted(s_cum, s_cum[idx] + reach)) + 1, idx + 2)
+        hi = min(hi, len(poly))
+        d = np.hypot(*(poly[idx:hi] - pose[:2]).T)
+        idx += int(np.argmin(d))
+        mem.idx = idx
+        s_t = s_cum[idx] + p.lookahead
+        if s_t >= path.total:
+            return path.goal
+        j = int(np.searchsorted(s_cum, s_t)) - 1
+        f = (s_t - s_cum[j]) / max(path.seg[j], 1e-300)
+        return poly[j] + f * (poly[j + 1] - poly[j])
+
+    def control(self, batch: ViewBatch, memories: list[Any], workspace: Workspace) -> np.ndarray:
+        """Next wheel speeds of every row; each row updates its own controller state."""
+        from swarmshaper.planning.follow import wheel_law
+
+        poses = batch.extra["pose"]
+        out = np.empty((batch.n, 2))
+        targets = np.empty((batch.n, 2))
+        for i in range(batch.n):
+            mem = memories[i]
+            pose = poses[i]
+            q1 = self._target(pose, mem)
+            v = q1 - pose[:2]
+            nv = float(np.hypot(*v))
+            e = v / nv if nv > 0 else np.zeros(2)  # (6.2) e(k)
+            e_r = np.array([np.cos(pose[2]), np.sin(pose[2])])
+            out[i] = wheel_law(batch.wheels[i], mem.e_prev, e_r, e, self.params)
+            mem.e_prev = e_r
+            targets[i] = q1
+        workspace.reports["follow_targets"] = targets
+        return out
+
+
+class GoalMeasure(Measure):
+    """Distance of each robot to the goal; ``reached`` when every robot is within
+    ``tolerance`` (read by the ``goal-reached`` stop rule).  Also keeps the
+    follower's target points per step."""
+
+    name = "goal"
+
+    def __init__(self, goal: np.ndarray, tolerance: float) -> None:
+        self.goal = np.asarray(goal, dtype=float)
+        self.tolerance = float(tolerance)
+        self.reached = False
+        self.distance = np.inf
+        self.targets: list[np.ndarray] = []
+        self.time_to_goal: float | None = None
+
+    def observe(self, frame: Frame) -> None:
+        x = frame.world.positions
+        d = np.hypot(*(x - self.goal).T) if x.shape[0] else np.array([np.inf])
+        self.distance = float(d.max())
+        self.reached = bool(self.distance <= self.tolerance)
+        if self.reached and self.time_to_goal is None:
+            self.time_to_goal = frame.t
+        tg = frame.reports.get("follow_targets")
+        if tg is not None:
+            self.targets.append(np.asarray(tg)[0].copy())
+
+    def series(self):
+        return {"goal_distance": self.distance}
+
+    def summary(self):
+        return {"reached": self.reached, "time_to_goal": self.time_to_goal}
