@@ -22,21 +22,47 @@ def _fail_input(err: InputError) -> None:
     sys.exit(2)
 
 
-def _progress(total: float, enabled: bool):
-    """A tqdm bar over simulated time when on a terminal and enabled."""
+def _progress(enabled: bool):
+    """A tqdm bar per phase (robots initialised, then simulated seconds), on a terminal.
+
+    Returns the bars' closer and the ``progress(phase, done, total)`` callback.
+    """
     if not enabled or not sys.stderr.isatty():
-        return None, None
+        return (lambda: None), None
     from tqdm import tqdm
 
-    bar = tqdm(
-        total=total, unit="sim-s", leave=False, bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} s"
-    )
+    bars: dict[str, tqdm] = {}
+    units = {
+        "init": ("robots initialised", "{n:.0f}/{total:.0f}"),
+        "run": ("sim-s", "{n:.1f}/{total:.0f} s"),
+    }
 
-    def update(t: float) -> None:
-        bar.n = min(t, total)
+    def update(phase: str, done: float, total: float) -> None:
+        bar = bars.get(phase)
+        if bar is None:
+            for other in bars.values():
+                other.close()
+            unit, fmt = units.get(phase, (phase, "{n:.0f}/{total:.0f}"))
+            bar = bars[phase] = tqdm(
+                total=total,
+                unit=unit,
+                leave=False,
+                bar_format="{desc}{l_bar}{bar}| " + fmt + " [{elapsed}<{remaining}]",
+                desc=f"{phase}: ",
+            )
+        bar.n = min(done, total)
         bar.refresh()
 
-    return bar, update
+    def close() -> None:
+        for bar in bars.values():
+            bar.close()
+
+    return close, update
+
+
+def _fmt(value, spec: str) -> str:
+    """``format(value, spec)``, or ``-`` for a value the run could not define (None)."""
+    return "-" if value is None else format(value, spec)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -69,14 +95,13 @@ def simulate(scenario: Path, seed: int | None, out_dir: Path | None, as_json: bo
             sc = sc.with_seed(seed)
     except InputError as e:
         _fail_input(e)
-    bar, update = _progress(sc.stop.t_max, not as_json)
+    close, update = _progress(not as_json)
     try:
         result = run(sc, progress=update)
     except InputError as e:
         _fail_input(e.in_file(str(scenario)) if e.file is None else e)
     finally:
-        if bar is not None:
-            bar.close()
+        close()
     if out_dir is not None:
         result.save(out_dir)
     m = result.metrics
@@ -87,8 +112,9 @@ def simulate(scenario: Path, seed: int | None, out_dir: Path | None, as_json: bo
             f"{m['scenario']} [{m['protocol']}, seed {m['seed']}]: "
             f"{'converged' if m['converged'] else 'NOT converged'} ({m['outcome']}); "
             f"t_m={m['t_m']} t_s={m['t_s']} sim_time={m['sim_time']} s; "
-            f"formation error {m['formation_error']:.3g} m, shape error {m['shape_error']:.3g} m; "
-            f"path ratio {m['path_ratio']:.3f}; remaps {m['remaps']}"
+            f"formation error {_fmt(m['formation_error'], '.3g')} m, "
+            f"shape error {_fmt(m['shape_error'], '.3g')} m; "
+            f"path ratio {_fmt(m['path_ratio'], '.3f')}; remaps {m['remaps']}"
         )
         if out_dir is not None:
             click.echo(f"wrote {out_dir}/summary.json, recording.npz, trajectories.png")

@@ -8,7 +8,7 @@ import numpy as np
 
 from swarmshaper.engine.recorder import Recording
 
-__all__ = ["plot_run", "plot_paths", "plot_objective_map", "plot_degree"]
+__all__ = ["plot_run", "plot_paths", "plot_objective_map", "plot_degree", "short_text"]
 
 
 def _plt():
@@ -20,24 +20,47 @@ def _plt():
     return plt
 
 
+def short_text(text: str, limit: int = 80) -> str:
+    """Display text for a figure: one line, at most ``limit`` characters.
+
+    Scenario names are free text; a very long or multi-line name would make
+    the figure's layout slow and unreadable.
+    """
+    one = " ".join(str(text).split())
+    return one if len(one) <= limit else one[: limit - 1] + "\u2026"
+
+
 def plot_paths(rec: Recording, ax, *, title: str | None = None, labels: bool = True) -> None:
-    """Figure 2.2 style: paths, start (hollow) and end (filled), labels ``robot(point)``."""
+    """Figure 2.2 style: paths, start (hollow) and end (filled), labels ``robot(point)``.
+
+    Robots that joined start where they joined; robots that left end where
+    they left (marked with a cross).  Two-wheeled robots get a heading tick.
+    """
     pos = rec.positions
+    pts = rec.points
+    heads = rec.headings
     n = pos.shape[1]
     cmap = _plt().get_cmap("tab10" if n <= 10 else "viridis")
+    alive = ~np.isnan(pos[:, :, 0])
     for i in range(n):
+        ks = np.flatnonzero(alive[:, i])
+        if ks.size == 0:
+            continue
+        first, last = int(ks[0]), int(ks[-1])
         c = cmap(i % 10) if n <= 10 else cmap(i / max(1, n - 1))
         ax.plot(pos[:, i, 0], pos[:, i, 1], "-", color=c, lw=1.0, alpha=0.85)
-        ax.plot(*pos[0, i], "o", mfc="none", mec=c, ms=6)
-        ax.plot(*pos[-1, i], "o", color=c, ms=6)
+        ax.plot(*pos[first, i], "o", mfc="none", mec=c, ms=6)
+        ended = last < pos.shape[0] - 1
+        ax.plot(*pos[last, i], "x" if ended else "o", color=c, ms=6)
+        if heads is not None and not ended:
+            h = heads[last, i]
+            span = np.nanmax(np.abs(pos[..., :2])) if np.isfinite(pos).any() else 1.0
+            ax.arrow(*pos[last, i], *(0.02 * span * np.array([np.cos(h), np.sin(h)])), color=c,
+                     width=0.0, head_width=0.01 * span, length_includes_head=True)
         if labels and n <= 30:
-            ax.annotate(
-                f"{i + 1}({int(rec.points[-1, i]) + 1})",
-                pos[-1, i],
-                textcoords="offset points",
-                xytext=(4, 4),
-                fontsize=8,
-            )
+            claim = int(pts[last, i])
+            tag = f"{i + 1}({claim + 1})" if claim >= 0 else f"{i + 1}"
+            ax.annotate(tag, pos[last, i], textcoords="offset points", xytext=(4, 4), fontsize=8)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -73,21 +96,35 @@ def plot_degree(rec: Recording, ax, *, label: str | None = None) -> None:
 
 
 def plot_run(rec: Recording, path: str | Path) -> Path:
-    """One figure per run: paths, formation error and degree of d(X) over time."""
+    """One figure per run: paths, formation error and degree of d(X) over time.
+
+    Runs without map points show the mean command and the team size instead.
+    """
     plt = _plt()
     fig = plt.figure(figsize=(12, 5.5), constrained_layout=True)
     gs = fig.add_gridspec(2, 2, width_ratios=[1.4, 1])
     ax = fig.add_subplot(gs[:, 0])
     m = rec.meta
-    plot_paths(
-        rec, ax, title=f"{m.get('scenario', '')}: {m.get('protocol', '')}, seed {m.get('seed', '')}"
-    )
+    title = f"{m.get('scenario', '')}: {m.get('protocol', '')}, seed {m.get('seed', '')}"
+    plot_paths(rec, ax, title=short_text(title))
     ax1 = fig.add_subplot(gs[0, 1])
-    ax1.semilogy(rec.step_times, np.maximum(rec.formation_error, 1e-6))
-    ax1.set_ylabel("formation error (m)")
+    t = rec.step_times
+    if "formation_error" in rec.series:
+        err = np.nan_to_num(rec.formation_error, nan=1e-6)
+        ax1.semilogy(t, np.maximum(err, 1e-6))
+        ax1.set_ylabel("formation error (m)")
+    else:
+        ax1.plot(t, rec.mean_control)
+        ax1.set_ylabel("mean |command|")
     ax1.grid(alpha=0.3, which="both")
     ax2 = fig.add_subplot(gs[1, 1], sharex=ax1)
-    plot_degree(rec, ax2)
+    if "degree" in rec.series:
+        plot_degree(rec, ax2)
+    else:
+        ax2.step(t, rec.n_alive if "n_alive" in rec.series else np.full(t.size, rec.n_uids))
+        ax2.set_ylabel("robots")
+        ax2.set_xlabel("t (s)")
+        ax2.grid(alpha=0.3)
     path = Path(path)
     fig.savefig(path, dpi=120)
     plt.close(fig)

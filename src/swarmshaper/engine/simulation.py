@@ -590,7 +590,7 @@ class Simulation:
             if velocity is not None and self.dynamics.command == "velocity":
                 velocity = command
         frame = Frame(self.t, k, w, links, command, velocity, self._claims, reports)
-        series: dict[str, float] = {"step_times": self.t}
+        series: dict[str, float] = {"step_times": self.t, "n_alive": w.n}
         for m in self._measures.values():
             m.observe(frame)
             series.update(m.series())
