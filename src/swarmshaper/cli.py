@@ -248,6 +248,56 @@ def reproduce_ch6(out_dir: Path) -> None:
         click.echo(f"wrote {p}")
 
 
+@cli.group()
+def bench() -> None:
+    """Measure the engine on this machine."""
+
+
+@bench.command("step")
+@click.option(
+    "--n", "n", type=click.IntRange(min=2, max=1_000_000), default=1000, show_default=True
+)
+@click.option("--protocol", default="ch2-conflict", show_default=True)
+@click.option(
+    "--quiet",
+    is_flag=True,
+    help="Robots start on their points holding them (no protocol triggers, no Initialisation).",
+)
+@click.option("--steps", type=click.IntRange(min=1, max=100_000), default=50, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--json", "as_json", is_flag=True, help="Print exactly one JSON object on stdout.")
+def bench_step_cmd(
+    n: int, protocol: str, quiet: bool, steps: int, seed: int, as_json: bool
+) -> None:
+    """Time one engine step against the bare KD-tree neighbour search (the floor)."""
+    from swarmshaper.bench import bench_step
+    from swarmshaper.protocols import PROTOCOLS
+
+    try:
+        cls = PROTOCOLS.get(protocol)
+        if cls.claims != "map point" or cls.omniscient:
+            raise InputError("--protocol", f"'{protocol}' is not a map-point protocol")
+        res = bench_step(n, protocol, quiet=quiet, steps=steps, seed=seed)
+    except InputError as e:
+        _fail_input(e)
+    if as_json:
+        d = res.as_json()
+        click.echo(
+            json.dumps(
+                {
+                    k: d[k]
+                    for k in ("n", "protocol", "us_per_robot_step", "floor_us_per_robot", "ratio")
+                }
+            )
+        )
+        return
+    click.echo(
+        f"n={res.n} {res.protocol}{' (quiet)' if res.quiet else ''}: "
+        f"{res.us_per_robot_step:.3f} us per robot-step; neighbour-search floor "
+        f"{res.floor_us_per_robot:.3f} us per robot; ratio {res.ratio:.2f}"
+    )
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``swarmshaper`` console script."""
     try:

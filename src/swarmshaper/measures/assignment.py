@@ -30,7 +30,10 @@ def formation_error(positions: np.ndarray, points: np.ndarray, D: np.ndarray) ->
     ok = points >= 0
     if not ok.any():
         return float("nan")
-    r = positions[ok] - D[points[ok]]
+    if ok.all():
+        r = positions - np.take(D, points, axis=0)
+    else:
+        r = positions[ok] - np.take(D, points[ok], axis=0)
     r = r - r.mean(axis=0)
     return float(np.sqrt(np.einsum("ij,ij->", r, r) / r.shape[0]))
 
@@ -64,11 +67,12 @@ class AssignmentMeasure(Measure):
         claims = frame.claims
         n = claims.shape[0]
         valid = claims[claims >= 0]
-        self.degree = int(np.unique(valid).size)
+        m = self.D.shape[0]
+        self.degree = int(np.count_nonzero(np.bincount(valid, minlength=m))) if valid.size else 0
         self.one_to_one = self.degree == n and valid.size == n
         self.formation_error = formation_error(frame.world.positions, claims, self.D)
         u = frame.velocity if frame.velocity is not None else frame.command
-        self.mean_control = float(np.sqrt(np.einsum("ij,ij->i", u, u)).mean()) if n else 0.0
+        self.mean_control = float(np.sqrt(u[:, 0] ** 2 + u[:, 1] ** 2).mean()) if n else 0.0
         if self.t_m is None and self.degree == min(n, self.D.shape[0]):
             self.t_m = frame.t
         if self.t_m is not None and self.t_s is None and self.mean_control < self.force_threshold:

@@ -34,9 +34,10 @@ class BodiesMeasure(Measure):
         n = world.n
         if links.n_links:
             td = links.true_displacement
-            d = np.sqrt(np.einsum("ij,ij->i", td, td))
-            dmin = float(d.min())
+            d2 = td[:, 0] * td[:, 0] + td[:, 1] * td[:, 1]
+            dmin = float(np.sqrt(d2.min()))
             if world.radius.any():
+                d = np.sqrt(d2)
                 gap = d - world.radius[links.observer] - world.radius[links.target]
                 gmin = float(gap.min())
                 self.min_body_gap = min(self.min_body_gap, gmin)

@@ -24,7 +24,7 @@ class ControlMeasure(Measure):
         if u.shape[0] == 0:
             self.mean = self.max = 0.0
             return
-        speed = np.sqrt(np.einsum("ij,ij->i", u, u))
+        speed = np.sqrt(u[:, 0] ** 2 + u[:, 1] ** 2)
         self.mean = float(speed.mean())
         self.max = float(speed.max())
 

@@ -41,17 +41,25 @@ def displacement_consensus(
         ``(n, 2)`` commands.
     """
     n = batch.n
-    own = batch.own_claims[batch.observer]
+    obs = batch.observer
+    own = np.take(batch.own_claims, obs)
     pts = batch.messages
     ok = (pts >= 0) & (own >= 0)
-    rows = np.flatnonzero(ok)
-    dd = D[pts[rows]] - D[own[rows]]
+    if ok.all():  # the common case: every neighbour heard, no row gathers needed
+        rows = None
+        dd = np.take(D, pts, axis=0) - np.take(D, own, axis=0)
+    else:
+        rows = np.flatnonzero(ok)
+        dd = np.take(D, pts[rows], axis=0) - np.take(D, own[rows], axis=0)
+    disp = batch.displacements if rows is None else np.take(batch.displacements, rows, axis=0)
     if control_range is not None:
-        near = np.einsum("ij,ij->i", dd, dd) <= control_range**2
-        rows = rows[near]
-        dd = dd[near]
-    err = batch.displacements[rows] - dd
-    return sum_rows(batch.observer[rows], err, n)
+        near = dd[:, 0] * dd[:, 0] + dd[:, 1] * dd[:, 1] <= control_range**2
+        if not near.all():
+            rows = np.flatnonzero(near) if rows is None else rows[near]
+            dd = dd[near]
+            disp = disp[near]
+    err = disp - dd
+    return sum_rows(obs if rows is None else obs[rows], err, n)
 
 
 def unit_edge_control(

@@ -153,7 +153,8 @@ def sense(
     obs = keys >> _SHIFT
     tgt = keys & _LOW
     offsets = np.searchsorted(obs, np.arange(n + 1))
-    true_disp = positions[tgt] - positions[obs]
+    # np.take is several times faster than fancy indexing for row gathers
+    true_disp = np.take(positions, tgt, axis=0) - np.take(positions, obs, axis=0)
     if params.noise_std > 0.0:
         if rng is None:
             raise ValueError("noisy sensing needs an rng")
