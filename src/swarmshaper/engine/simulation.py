@@ -310,6 +310,9 @@ class Simulation:
         self.interventions = {s.name: 0 for g in self._groups for s in g.stages}
         self._pending = list(self.events)
         self._arriving = np.empty(0, dtype=np.intp)
+        #: the commands of the last step: to the plant, and the velocities after safety
+        self.last_command: np.ndarray | None = None
+        self.last_velocity: np.ndarray | None = None
         self.n_robots_start = n0
         self._wall0 = time.perf_counter()
         self._apply_events(0.0)
@@ -589,6 +592,7 @@ class Simulation:
             command[rows] = np.array([commands[int(u)] for u in uids], dtype=float)
             if velocity is not None and self.dynamics.command == "velocity":
                 velocity = command
+        self.last_command, self.last_velocity = command, velocity
         frame = Frame(self.t, k, w, links, command, velocity, self._claims, reports)
         series: dict[str, float] = {"step_times": self.t, "n_alive": w.n}
         for m in self._measures.values():
