@@ -21,9 +21,7 @@ def brain(name, R=20.0, r=12.0, **options):
 
 
 def view(own_id, own_point, disp, ids, pts):
-    return LocalView.make(
-        disp, own_id=own_id, own_claim=own_point, neighbour_ids=ids, messages=pts
-    )
+    return LocalView.make(disp, own_id=own_id, own_claim=own_point, neighbour_ids=ids, messages=pts)
 
 
 def test_locate_conflict_neighbour_fits_better():

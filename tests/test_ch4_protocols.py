@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from swarmshaper.engine.localview import LocalView
 from swarmshaper.build import make_brain
+from swarmshaper.engine.localview import LocalView
 from swarmshaper.engine.sensors.neighbours import SensingParams, sense
 from swarmshaper.engine.tracking import Tracker
 from swarmshaper.experiments.ch4 import THESIS, mapping_evidence, team, thesis_scenario

@@ -5,10 +5,10 @@ import dataclasses
 import numpy as np
 import pytest
 
+from swarmshaper.build import make_brain
 from swarmshaper.engine.comms import Channel, CommsParams
 from swarmshaper.engine.localview import LocalView
 from swarmshaper.engine.recorder import Recording
-from swarmshaper.build import make_brain
 from swarmshaper.engine.sensors.neighbours import SensingParams, sense
 from swarmshaper.experiments.ch2 import thesis_scenario
 from swarmshaper.protocols import PROTOCOLS

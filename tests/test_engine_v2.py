@@ -346,11 +346,21 @@ def test_fixed_team_protocols_refuse_events():
     ("over", "message"),
     [
         ({"dynamics": {"model": "two-weeled"}}, "did you mean 'two-wheeled'"),
-        ({"dynamics": {"model": "two-wheeled", "adapter": "near-identity", "wheel_base": 0}},
-         "dynamics.wheel_base"),
-        ({"dynamics": {"model": "two-wheeled", "adapter": "near-identity",
-                       "max_wheel_speed": -1.0}}, "dynamics.max_wheel_speed"),
-        ({"dynamics": {"model": "two-wheeled"}}, "set adapter = \"near-identity\""),
+        (
+            {"dynamics": {"model": "two-wheeled", "adapter": "near-identity", "wheel_base": 0}},
+            "dynamics.wheel_base",
+        ),
+        (
+            {
+                "dynamics": {
+                    "model": "two-wheeled",
+                    "adapter": "near-identity",
+                    "max_wheel_speed": -1.0,
+                }
+            },
+            "dynamics.max_wheel_speed",
+        ),
+        ({"dynamics": {"model": "two-wheeled"}}, 'set adapter = "near-identity"'),
         ({"dynamics": {"adapter": "near-identity"}}, "no adapter needed"),
         ({"dynamics": {"model": "discrete", "tau": "0.1"}}, "dynamics.tau"),
         ({"safety": [{"stage": "separaton"}]}, "did you mean 'separation'"),
@@ -408,8 +418,13 @@ def test_every_dynamics_is_deterministic(model):
 
 @pytest.mark.parametrize("stage", sorted(SAFETY.names()))
 def test_every_safety_stage_is_deterministic_and_counted(stage):
-    d = ch2_dict(protocol="ch2-conflict", seed=6, safety=[{"stage": stage}],
-                 robots={"radius": 1.0}, stop={"t_max": 2.0})
+    d = ch2_dict(
+        protocol="ch2-conflict",
+        seed=6,
+        safety=[{"stage": stage}],
+        robots={"radius": 1.0},
+        stop={"t_max": 2.0},
+    )
     a, b = run(scenario_from_dict(d)), run(scenario_from_dict(d))
     np.testing.assert_array_equal(a.recording.positions, b.recording.positions)
     assert stage in a.metrics["safety_interventions"]

@@ -128,9 +128,7 @@ def run(
         tolerance=scenario.stop.tolerance,
     )
     ferr = extra["formation_error"]
-    converged = bool(
-        extra["one_to_one"] and ferr is not None and ferr <= scenario.stop.tolerance
-    )
+    converged = bool(extra["one_to_one"] and ferr is not None and ferr <= scenario.stop.tolerance)
     summ: dict[str, Any] = {}
     for m in out.measures.values():
         summ.update(m.summary())

@@ -298,7 +298,11 @@ def _check_coords(arr: np.ndarray, field: str) -> None:
 
 
 def _build_formation(
-    f: FormationModel, n_robots: int | None, R: float, rng: np.random.Generator, base: Path,
+    f: FormationModel,
+    n_robots: int | None,
+    R: float,
+    rng: np.random.Generator,
+    base: Path,
     max_points: int,
 ) -> np.ndarray:
     given = [k for k in ("points", "shape", "image") if getattr(f, k) is not None]
@@ -319,7 +323,8 @@ def _build_formation(
         raise InputError("formation.n", "required with 'shape' or 'image' (or give robots.count)")
     if n > max_points:
         raise InputError(
-            "formation.n", f"{n} points exceed the limit of {max_points} (raise [limits] max_points)"
+            "formation.n",
+            f"{n} points exceed the limit of {max_points} (raise [limits] max_points)",
         )
     if f.image is not None:
         path = Path(f.image)
@@ -400,18 +405,18 @@ def _dynamics(m: ScenarioModel, proto_cls: Any) -> tuple[PluginSpec, PluginSpec 
             validate_options(ADAPTERS.get(adapter_name).Options, adapter_opts, "dynamics"),
         )
     elif adapter_opts:
-        raise InputError("dynamics.lookahead", "needs dynamics.adapter = \"near-identity\"")
+        raise InputError("dynamics.lookahead", 'needs dynamics.adapter = "near-identity"')
     if proto_cls.command == "velocity" and dyn_cls.command == "wheels" and adapter is None:
         raise InputError(
             "dynamics.adapter",
             f"protocol '{m.protocol}' commands velocities but '{dyn.name}' takes wheel "
-            "speeds: set adapter = \"near-identity\" (or choose a velocity model)",
+            'speeds: set adapter = "near-identity" (or choose a velocity model)',
         )
     if proto_cls.command == "wheels" and dyn_cls.command != "wheels":
         raise InputError(
             "dynamics.model",
             f"protocol '{m.protocol}' commands wheel speeds; '{dyn.name}' takes velocities "
-            "(use model = \"two-wheeled\")",
+            '(use model = "two-wheeled")',
         )
     if adapter is not None and dyn_cls.command != "wheels":
         raise InputError("dynamics.adapter", f"'{dyn.name}' takes velocities: no adapter needed")

@@ -55,8 +55,14 @@ def plot_paths(rec: Recording, ax, *, title: str | None = None, labels: bool = T
         if heads is not None and not ended:
             h = heads[last, i]
             span = np.nanmax(np.abs(pos[..., :2])) if np.isfinite(pos).any() else 1.0
-            ax.arrow(*pos[last, i], *(0.02 * span * np.array([np.cos(h), np.sin(h)])), color=c,
-                     width=0.0, head_width=0.01 * span, length_includes_head=True)
+            ax.arrow(
+                *pos[last, i],
+                *(0.02 * span * np.array([np.cos(h), np.sin(h)])),
+                color=c,
+                width=0.0,
+                head_width=0.01 * span,
+                length_includes_head=True,
+            )
         if labels and n <= 30:
             claim = int(pts[last, i])
             tag = f"{i + 1}({claim + 1})" if claim >= 0 else f"{i + 1}"

@@ -171,9 +171,7 @@ class Brain(ABC):
         return None
 
     @abstractmethod
-    def control(
-        self, batch: ViewBatch, memories: list[Any], workspace: Workspace
-    ) -> np.ndarray:
+    def control(self, batch: ViewBatch, memories: list[Any], workspace: Workspace) -> np.ndarray:
         """``(n, 2)`` every row's command; row i uses only its own rows of
         ``batch`` and ``memories[i]``.  A controller with state of its own (a
         path follower's progress) keeps it in the robot's memory and may

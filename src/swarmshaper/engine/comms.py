@@ -157,7 +157,12 @@ class Channel:
         return ids, vals
 
     def deliver_now(
-        self, links: Links, sender_row: int, payload: int, held: np.ndarray, ids: np.ndarray,
+        self,
+        links: Links,
+        sender_row: int,
+        payload: int,
+        held: np.ndarray,
+        ids: np.ndarray,
         sender_uid: int,
     ) -> np.ndarray:
         """Deliver a decision made mid-step (sequential schedule, zero delay).

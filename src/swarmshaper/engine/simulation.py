@@ -212,8 +212,8 @@ class Simulation:
         self._role0 = codes
         self._radius0 = np.broadcast_to(np.asarray(0.0 if radius is None else radius, float), (n,))
         self._headings0 = headings
-        self._initial_claims = None if initial_claims is None else np.asarray(
-            initial_claims, dtype=np.int64
+        self._initial_claims = (
+            None if initial_claims is None else np.asarray(initial_claims, dtype=np.int64)
         )
         self.arena = arena
         self.meta = dict(meta or {})
@@ -505,9 +505,7 @@ class Simulation:
                 self._check_join(ev)
                 self.add_robots(ev.positions, ev.role, ev.radius, ev.heading)
             elif isinstance(ev, Leave):
-                protected = {
-                    u for e in self._pending if isinstance(e, Leave) for u in e.robots
-                }
+                protected = {u for e in self._pending if isinstance(e, Leave) for u in e.robots}
                 gone = ev.pick(self.world.uid, protected, self._rng_events)
                 missing = gone[~self.world.alive(gone)]
                 if missing.size:
@@ -683,8 +681,9 @@ class Simulation:
         n = w.n
         memories = w.objects("memory")
         wheeled = self.dynamics.command == "wheels"
-        velocity = np.zeros((n, 2)) if any(g.brain.command == "velocity" for g in self._groups) \
-            else None
+        velocity = (
+            np.zeros((n, 2)) if any(g.brain.command == "velocity" for g in self._groups) else None
+        )
         command = np.zeros((n, 2))
         reports: dict[str, float] = {}
         for g in self._groups:

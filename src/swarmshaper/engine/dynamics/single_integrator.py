@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from swarmshaper.engine.dynamics import DYNAMICS, Dynamics
 
 __all__ = ["SingleIntegrator"]
