@@ -107,12 +107,36 @@ class FollowParams:
     max_time: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("radius", "tau", "v_up", "lookahead", "goal_tolerance"):
+        # every number finite (TOML allows inf and nan); steps and gains not negative
+        positive = ("radius", "tau", "v_up", "lookahead", "goal_tolerance")
+        gains = ("omega_0", "sigma_l_1", "sigma_r_1", "sigma_l_2", "sigma_r_2")
+        for name in positive + gains + (() if self.max_time is None else ("max_time",)):
             v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise InputError(f"follow.{name}", "must be a number")
+            if not np.isfinite(v):
+                raise InputError(f"follow.{name}", "must be finite")
+            if name in gains and v < 0:
+                raise InputError(f"follow.{name}", "must be >= 0")
+            if name not in gains and v <= 0:
                 raise InputError(f"follow.{name}", "must be positive")
         if self.sigma_reading not in ("prose", "printed"):
             raise InputError("follow.sigma_reading", "must be 'prose' or 'printed'")
+        if not isinstance(self.brake, (bool, np.bool_)):
+            raise InputError("follow.brake", "must be true or false")
+        if self.max_time is not None:
+            self.check_steps(self.max_time, "follow.max_time")
+
+    def check_steps(self, max_time: float, field: str) -> None:
+        """Refuse a time limit of more than :data:`~swarmshaper.limits.MAX_FOLLOW_STEPS` periods."""
+        from swarmshaper.limits import MAX_FOLLOW_STEPS
+
+        steps = float(np.ceil(max_time / self.tau))
+        MAX_FOLLOW_STEPS.check(
+            int(min(steps, 2**62)),
+            field,
+            f"a time limit of {max_time:g} s at tau = {self.tau:g} s is {steps:.0f} steps",
+        )
 
     def gains(self) -> tuple[float, float, float, float]:
         """``(rot_l, rot_r, speed_l, speed_r)`` steps under :attr:`sigma_reading`."""

@@ -34,11 +34,13 @@ are blocked near their start (the usual case in clutter) are dropped early.
 from __future__ import annotations
 
 import heapq
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
-from swarmshaper.planning.discs import TWO_PI
+from swarmshaper.planning.discs import TWO_PI, _complement, _intersect, _merge
 from swarmshaper.planning.path import Arc, Path, Segment
 
 __all__ = [
@@ -226,6 +228,117 @@ class SegmentChecker:
         return ~blocked
 
 
+def _wrap_intervals(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Arcs ``[lo, hi]`` (``hi - lo < 2 pi``) as an unmerged interval set in ``[0, 2 pi]``."""
+    lo0 = np.mod(lo, TWO_PI)
+    hi0 = lo0 + (hi - lo)
+    wrap = hi0 > TWO_PI
+    return np.concatenate(
+        [
+            np.column_stack([lo0[~wrap], hi0[~wrap]]),
+            np.column_stack([lo0[wrap], np.full(int(wrap.sum()), TWO_PI)]),
+            np.column_stack([np.zeros(int(wrap.sum())), hi0[wrap] - TWO_PI]),
+        ]
+    )
+
+
+def _inside(iv: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Whether each angle ``t`` lies strictly inside the merged interval set ``iv``."""
+    if len(iv) == 0:
+        return np.zeros(len(t), dtype=bool)
+    pos = np.searchsorted(iv[:, 0], t, side="right") - 1
+    posc = np.clip(pos, 0, None)
+    return (pos >= 0) & (t > iv[posc, 0]) & (t < iv[posc, 1])
+
+
+class _Horizon:
+    """Proofs that the tangent rays leaving a circle are blocked within some distance.
+
+    The tangent line of circle ``k`` at polar angle ``t`` is
+    ``{x : (x - c_k) . n(t) = r_k}``; a ray along it leaves ``c_k + r_k n(t)`` in
+    direction ``+tau(t)`` or ``-tau(t)``.  With ``c_m - c_k = d (cos phi, sin phi)``
+    and ``t = phi + delta``, disc ``m`` shrunk by ``shrink`` meets the line iff
+    ``|d cos(delta) - r_k| < r_m - shrink``, and the line's point nearest to
+    ``c_m`` lies ahead on the ray, at distance ``-/+ d sin(delta) <= d``, iff
+    ``sin(delta)`` is negative (for ``+tau``) or positive (for ``-tau``).  On those
+    two open angle intervals every segment of the ray longer than ``d`` passes
+    within ``r_m - shrink`` of ``c_m`` and is therefore blocked for
+    :class:`SegmentChecker`, whose slack ``eps`` is far below ``shrink`` (so the
+    round-off of the interval ends, far below the margin, cannot matter).
+
+    Parameters
+    ----------
+    discs
+        ``(n, 3)`` all blocking discs.
+    shrink
+        Distance margin (m), far above the checker's ``eps``.
+    levels
+        Growing numbers of nearest discs whose intervals are united in turn.
+    """
+
+    def __init__(
+        self, discs: np.ndarray, shrink: float, levels: tuple[int, ...] = (12, 40, 160, 480)
+    ) -> None:
+        self.discs = discs
+        self.shrink = shrink
+        self.levels = levels
+        self.tree = cKDTree(discs[:, :2]) if len(discs) > 1 else None
+
+    def proofs(
+        self, own: int, arcs: np.ndarray
+    ) -> tuple[list[tuple[float, np.ndarray, np.ndarray]], bool]:
+        """Rays of circle ``own`` proved blocked, for growing sets of nearest discs.
+
+        Parameters
+        ----------
+        own
+            Index of the circle in ``discs``.
+        arcs
+            Its usable arcs (interval set); only rays leaving them matter.
+
+        Returns
+        -------
+        proofs
+            ``(reach, plus, minus)`` per set: every ray leaving the circle at an
+            angle inside the merged interval set ``plus`` in direction ``+tau``
+            (``minus``: ``-tau``) is blocked for every segment longer than ``reach``.
+        complete
+            Whether the last set's ``plus`` and ``minus`` both contain every
+            usable arc: then no free tangent segment of the circle is longer than
+            its ``reach``.
+        """
+        if self.tree is None or len(arcs) == 0:
+            return [], False
+        c, r = self.discs[own, :2], float(self.discs[own, 2])
+        # the search accepts angles 1e-12 outside a usable arc: cover a little more
+        target = _merge(np.clip(np.asarray(arcs) + [-1e-9, 1e-9], 0.0, TWO_PI), tol=0.0)
+        kq = min(self.levels[-1] + 1, len(self.discs))
+        dist, idx = self.tree.query(c, k=kq)  # sorted by distance
+        dist, idx = np.atleast_1d(dist), np.atleast_1d(idx)
+        rho = self.discs[idx, 2] - self.shrink
+        rank = np.flatnonzero((idx != own) & (rho > 0) & (dist > 0))
+        d, rho = dist[rank], rho[rank]
+        v = self.discs[idx[rank], :2] - c
+        phi = np.arctan2(v[:, 1], v[:, 0])
+        a_out = np.arccos(np.clip((r - rho) / d, -1.0, 1.0))  # cos(delta) > (r - rho) / d
+        a_in = np.arccos(np.clip((r + rho) / d, -1.0, 1.0))  # cos(delta) < (r + rho) / d
+        w = a_out > a_in
+        rank, phi, a_out, a_in = rank[w], phi[w], a_out[w], a_in[w]
+        out: list[tuple[float, np.ndarray, np.ndarray]] = []
+        for level in self.levels:
+            m = min(level + 1, kq)
+            sel = rank < m
+            ph, ao, ai = phi[sel], a_out[sel], a_in[sel]
+            plus = _merge(_wrap_intervals(ph - ao, ph - ai), tol=0.0)
+            minus = _merge(_wrap_intervals(ph + ai, ph + ao), tol=0.0)
+            out.append((float(dist[m - 1]), plus, minus))
+            if all(len(_intersect(target, _complement(u, tol=0.0))) == 0 for u in (plus, minus)):
+                return out, True
+            if m == kq:
+                break
+        return out, False
+
+
 @dataclass(frozen=True)
 class SearchStats:
     """Bookkeeping of one search.
@@ -310,6 +423,7 @@ def shortest_path(
     usable: list[np.ndarray],
     *,
     spacing: float = 0.05,
+    progress: Callable[[int, int], None] | None = None,
 ) -> tuple[Path | None, SearchStats]:
     """A* on the lazily generated tangent graph.
 
@@ -326,6 +440,9 @@ def shortest_path(
         ``node_discs`` the path may use; they must not be inside any disc.
     spacing
         Sample spacing of the returned path's polyline.
+    progress
+        Called as ``progress(circles_done, circles_total)`` each time a circle's
+        segments are generated (an upper bound: the search usually stops first).
 
     Returns
     -------
@@ -339,7 +456,11 @@ def shortest_path(
     node_discs = np.asarray(node_discs, dtype=int)
     scale = float(np.max(np.abs(np.concatenate([discs.ravel(), start, goal])))) + 1.0
     checker = SegmentChecker(discs, eps=1e-10 * scale)
+    shrink = 1e-8 * scale  # 100 times the checker's slack
+    horizon = _Horizon(discs, shrink)
     nd = discs[node_discs]
+    node_tree = cKDTree(nd[:, :2]) if len(nd) else None
+    rmax = float(nd[:, 2].max()) if len(nd) else 0.0
 
     look = _Usable(usable, tol=1e-12)
 
@@ -356,6 +477,7 @@ def shortest_path(
     arc_prev: dict[int, tuple[int, float]] = {}
     start_edges: list[int] = []
     done = np.zeros(len(nd), dtype=bool)
+    n_done = [0]
 
     def add_pairs(k1, t1, a1, k2, t2, a2, p, q) -> None:
         """Add segment node pairs; k2 == -2 means the second end is the goal."""
@@ -396,17 +518,36 @@ def shortest_path(
             on_circle[k].append(u)
 
     def materialize(k: int) -> None:
-        others = np.flatnonzero(~done)
-        others = others[others != k]
+        proofs, complete = horizon.proofs(int(node_discs[k]), usable[k])
+        if complete:  # only circles within reach can end a free segment
+            reach = proofs[-1][0] + nd[k, 2] + rmax + shrink
+            others = np.sort(np.asarray(node_tree.query_ball_point(nd[k, :2], reach), dtype=int))
+            others = others[~done[others] & (others != k)]
+        else:
+            others = np.flatnonzero(~done)
+            others = others[others != k]
         if len(others):
             th1, th2, _ = bitangents(nd[k], nd[others])
             kk2 = np.repeat(others, 4)
             t1, t2 = th1.ravel(), th2.ravel()
-            a1 = look.lookup(np.full(len(t1), k), t1)
-            a2 = look.lookup(kk2, t2)
-            ok = (a1 >= 0) & (a2 >= 0)
-            if np.any(ok):
-                t1, t2, a1, a2, kk2 = t1[ok], t2[ok], a1[ok], a2[ok], kk2[ok]
+            # cheap filters first, each on the survivors of the last (order is kept)
+            sel = np.flatnonzero(np.isfinite(t1))
+            a1 = look.lookup(np.full(len(sel), k), t1[sel])
+            sel, a1 = sel[a1 >= 0], a1[a1 >= 0]
+            if proofs and len(sel):
+                # signed length of each segment along tau(t1): drop those proved blocked
+                v = nd[kk2[sel], :2] - nd[k, :2]
+                ts = t1[sel]
+                tv = np.cos(ts) * v[:, 1] - np.sin(ts) * v[:, 0]
+                gone = np.zeros(len(sel), dtype=bool)
+                for reach, plus, minus in proofs:
+                    inside = np.where(tv > 0, _inside(plus, ts), _inside(minus, ts))
+                    gone |= (np.abs(tv) > reach + shrink) & inside
+                sel, a1 = sel[~gone], a1[~gone]
+            a2 = look.lookup(kk2[sel], t2[sel])
+            sel, a1, a2 = sel[a2 >= 0], a1[a2 >= 0], a2[a2 >= 0]
+            if len(sel):
+                t1, t2, kk2 = t1[sel], t2[sel], kk2[sel]
                 p = nd[k, :2] + nd[k, 2] * np.column_stack([np.cos(t1), np.sin(t1)])
                 q = nd[kk2, :2] + nd[kk2, 2:3] * np.column_stack([np.cos(t2), np.sin(t2)])
                 free = checker.free(p, q, np.full(len(t1), node_discs[k]), node_discs[kk2])
@@ -414,6 +555,9 @@ def shortest_path(
                 add_pairs(np.full(len(f), k), t1[f], a1[f], kk2[f], t2[f], a2[f], p[f], q[f])
         add_goal_edges(k)
         done[k] = True
+        n_done[0] += 1
+        if progress is not None:
+            progress(n_done[0], len(nd))
         # arc edges between consecutive nodes on the same usable arc
         nodes = on_circle[k]
         arcs = look.arcs[k]
