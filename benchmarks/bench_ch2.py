@@ -33,12 +33,10 @@ PROTOCOLS = ("ch2-conflict", "ch2-most-neighbour", "ch2-conflict-plus", "ch2-mos
 
 def _case(protocol: str, n: int, quiet: bool, t_sim: float, seed: int = 0) -> dict:
     from swarmshaper import formations as fm
-    from swarmshaper.engine.comms import CommsParams
-    from swarmshaper.engine.sensing import SensingParams
-    from swarmshaper.engine.simulation import EngineParams, simulate
+    from swarmshaper.engine.sensors.neighbours import SensingParams
+    from swarmshaper.engine.simulation import EngineParams, Simulation
     from swarmshaper.engine.stop import StopParams
     from swarmshaper.protocols import PROTOCOLS as REG
-    from swarmshaper.protocols import ProtocolOptions
 
     R, r = 20.0, 18.0
     rng = np.random.default_rng(seed)
@@ -48,23 +46,25 @@ def _case(protocol: str, n: int, quiet: bool, t_sim: float, seed: int = 0) -> di
     else:
         region = math.sqrt(n * math.pi * R * R / 12.0)
         start = fm.random_connected_points(n, region=region, connect_range=R, rng=rng)
-    prot = REG.get(protocol)(D, ProtocolOptions(R, r))
+    brain = REG.get(protocol).build(D, sensing_range=R, control_range=r)
     marks: list[tuple[float, float]] = []
 
-    def progress(t: float) -> None:
-        marks.append((t, time.perf_counter()))
+    def progress(phase: str, t: float, total: float) -> None:
+        if phase == "run":
+            marks.append((t, time.perf_counter()))
 
     t0 = time.perf_counter()
-    out = simulate(
+    sim = Simulation(  # the constructor runs the Initialisation (2.9) of every robot
         start,
-        prot,
+        brain,
         sensing=SensingParams(R),
-        comms=CommsParams(),
+        rng=np.random.default_rng(seed + 1),
         engine=EngineParams(dt=0.01, record_every=10),
         stop=StopParams(rule="t-max", t_max=t_sim),
-        rng=np.random.default_rng(seed + 1),
-        progress=progress,
+        formation=D,
     )
+    init_s = time.perf_counter() - t0
+    out = sim.run(progress)
     wall = time.perf_counter() - t0
     (ta, wa), (tb, wb) = marks[0], marks[-1]
     per_sim_s = (wb - wa) / (tb - ta)
@@ -73,7 +73,7 @@ def _case(protocol: str, n: int, quiet: bool, t_sim: float, seed: int = 0) -> di
         "protocol": protocol,
         "n": n,
         "quiet": quiet,
-        "init_s": wa - t0 - 100 * (wb - wa) / ((tb - ta) / 0.01),
+        "init_s": init_s,
         "wall_s": wall,
         "wall_per_sim_s": per_sim_s,
         "steps_per_s": steps_per_s,

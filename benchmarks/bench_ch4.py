@@ -47,8 +47,8 @@ def _activation_cost(protocol: str, n: int, samples: int = 20) -> dict:
     """Median wall time of one decision on views from a random start (fixed density)."""
     from swarmshaper import formations as fm
     from swarmshaper.engine.localview import LocalView
-    from swarmshaper.engine.sensing import SensingParams, sense
-    from swarmshaper.protocols import PROTOCOLS, ProtocolOptions
+    from swarmshaper.engine.sensors.neighbours import SensingParams, sense
+    from swarmshaper.protocols import PROTOCOLS
     from swarmshaper.protocols.ch4_arbitrary import Ch4Memory
 
     R = 35.0
@@ -56,13 +56,14 @@ def _activation_cost(protocol: str, n: int, samples: int = 20) -> dict:
     D = fm.random_formation(n, spacing=10.0, connect_range=R, rng=rng)
     region = math.sqrt(n * math.pi * R * R / 12.0)
     x = fm.random_connected_points(n, region=region, connect_range=R, rng=rng)
-    extra = {"activation_probability": 0.06}
-    prot = PROTOCOLS.get(protocol)(D, ProtocolOptions(R, R, extra=extra))
+    cls = PROTOCOLS.get(protocol)
+    extra = {"activation_probability": 0.06} if protocol != "ch4-arbitrary" else {}
+    prot = cls.build(D, sensing_range=R, control_range=R, **extra)
     links = sense(x, SensingParams(R))
     times, sizes = [], []
     for i in rng.choice(n, size=min(samples, n), replace=False):
         a, b = links.offsets[i], links.offsets[i + 1]
-        v = LocalView(int(i), -1, links.displacement[a:b], np.arange(b - a), np.full(b - a, -1))
+        v = LocalView.make(links.displacement[a:b], own_id=int(i))
         t = time.perf_counter()
         prot.decide(v, Ch4Memory())
         times.append(time.perf_counter() - t)
@@ -77,11 +78,10 @@ def _activation_cost(protocol: str, n: int, samples: int = 20) -> dict:
 
 def _case(protocol: str, act: float | None, n: int, quiet: bool, t_sim: float) -> dict:
     from swarmshaper import formations as fm
-    from swarmshaper.engine.comms import CommsParams
-    from swarmshaper.engine.sensing import SensingParams
-    from swarmshaper.engine.simulation import EngineParams, simulate
+    from swarmshaper.engine.sensors.neighbours import SensingParams
+    from swarmshaper.engine.simulation import EngineParams, Simulation
     from swarmshaper.engine.stop import StopParams
-    from swarmshaper.protocols import PROTOCOLS, ProtocolOptions
+    from swarmshaper.protocols import PROTOCOLS
 
     R = 35.0
     rng = np.random.default_rng(0)
@@ -93,7 +93,7 @@ def _case(protocol: str, act: float | None, n: int, quiet: bool, t_sim: float) -
         region = math.sqrt(n * math.pi * R * R / 12.0)
         start = fm.random_connected_points(n, region=region, connect_range=R, rng=rng)
     extra = {} if act is None else {"activation_probability": act}
-    prot = PROTOCOLS.get(protocol)(D, ProtocolOptions(R, R, extra=extra))
+    prot = PROTOCOLS.get(protocol).build(D, sensing_range=R, control_range=R, **extra)
     spent = [0.0, 0]
     decide = prot.decide
 
@@ -107,16 +107,15 @@ def _case(protocol: str, act: float | None, n: int, quiet: bool, t_sim: float) -
     prot.decide = timed  # type: ignore[method-assign]
     marks: list[tuple[float, float]] = []
     t0 = time.perf_counter()
-    simulate(
+    Simulation(
         start,
         prot,
         sensing=SensingParams(R),
-        comms=CommsParams(),
         engine=EngineParams(dt=0.01, record_every=10),
         stop=StopParams(rule="t-max", t_max=t_sim),
         rng=np.random.default_rng(1),
-        progress=lambda t: marks.append((t, time.perf_counter())),
-    )
+        formation=D,
+    ).run(lambda phase, t, total: marks.append((t, time.perf_counter())))
     wall = time.perf_counter() - t0
     (ta, wa), (tb, wb) = marks[0], marks[-1]
     steps = (tb - ta) / 0.01
