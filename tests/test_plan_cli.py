@@ -127,3 +127,63 @@ def test_reproduce_ch6(tmp_path):
         "summary.md",
     ):
         assert (tmp_path / f).stat().st_size > 0
+
+
+BAD_MORE = {
+    "string_number": (BASE + '[follow]\nradius = "3"\n', "follow.radius: input should be a valid"),
+    "int_bool": (BASE + "prune = 1\n", "prune: input should be a valid boolean"),
+    "inf_gain": (BASE + "[follow]\nomega_0 = inf\n", "follow.omega_0"),
+    "nan_heading": (BASE + "[follow]\ninitial_heading = nan\n", "follow.initial_heading"),
+    "huge_start": ("start = [-1e200, 0.0]\ngoal = [1e200, 0.0]\n", "start: -1e+200 is beyond"),
+    "deep": ("start = " + "[" * 3000 + "]" * 3000 + "\n", "(toml): malformed TOML: arrays"),
+    "control_key": (BASE + '"x\\ny" = 1\n', "x\\ny: unknown key"),
+    "endless_follow": (BASE + "[follow]\nmax_time = 1e12\n", "follow.max_time"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_MORE))
+def test_more_bad_plan_input(tmp_path, case):
+    text, expected = BAD_MORE[case]
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    out = tmp_path / "out"
+    p = cli("plan", f, "--json", "--out", out)
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in p.stderr
+    assert lines[0].startswith(f"error: {f}: ") and expected in lines[0], lines[0]
+    assert p.stdout == "" and not out.exists()
+
+
+def test_unusable_out_is_refused_before_planning(tmp_path):
+    target = tmp_path / "file"
+    target.write_text("keep")
+    p = cli("plan", ROOT / "examples" / "plan-one-disc.toml", "--out", target)
+    assert p.returncode == 2
+    assert p.stderr == f"error: {target}: --out: exists and is not a directory\n"
+    assert target.read_text() == "keep" and p.stdout == ""
+
+
+def test_progress_only_on_a_terminal_and_never_with_json(tmp_path, monkeypatch, capsys):
+    import io
+
+    import swarmshaper.planning.report as report
+    from swarmshaper.cli import main
+
+    class Tty(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    monkeypatch.setattr(report, "PROGRESS_DELAY_S", 0.0)
+    scen = ROOT / "examples" / "plan-csv.toml"
+    for args, shown in (((), True), (("--json",), False)):
+        tty = Tty()
+        monkeypatch.setattr(sys, "stderr", tty)
+        with pytest.raises(SystemExit) as ex:
+            main(["plan", str(scen), *args])
+        assert ex.value.code == 0
+        out = capsys.readouterr().out
+        assert ("plan: search" in tty.getvalue()) == shown
+        if not shown:
+            json.loads(out)  # stdout is exactly the JSON object
+        assert "plan: search" not in out

@@ -63,11 +63,11 @@ def test_occupancy_image_round_trip(tmp_path):
 def test_occupancy_image_errors(tmp_path):
     with pytest.raises(InputError) as err:
         points_from_occupancy_image(tmp_path / "missing.png", 0.1)
-    assert err.value.field == "obstacles_file"
+    assert err.value.field == "image"
     bad = tmp_path / "bad.png"
     bad.write_text("not an image")
     with pytest.raises(InputError) as err:
         points_from_occupancy_image(bad, 0.1)
-    assert err.value.field == "obstacles_file"
+    assert err.value.field == "image"
     with pytest.raises(InputError):
         points_from_occupancy_image(bad, -1.0)

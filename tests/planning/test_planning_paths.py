@@ -326,3 +326,74 @@ def test_winding_shortcut_agrees_with_search(seed, monkeypatch):
     assert res.reachable == ref.reachable
     if ref.reachable:
         assert res.length == pytest.approx(ref.length, rel=1e-12)
+
+
+def _dense_scene(seed: int, n: int):
+    """Random overlapping discs as in benchmarks/bench_ch6.py (area fraction about 0.85)."""
+    rng = np.random.default_rng(seed)
+    side = 4.0 * np.sqrt(n)
+    d = np.column_stack([rng.uniform(0.0, side, (n, 2)), rng.uniform(1.0, 3.0, n)])
+    s, g = np.array([-1.0, -1.0]), np.array([side + 1.0, side + 1.0])
+    keep = np.all([np.hypot(*(d[:, :2] - p).T) - d[:, 2] > 1e-6 for p in (s, g)], axis=0)
+    return d[keep], s, g
+
+
+@pytest.mark.parametrize(
+    ("seed", "n", "spread"),
+    [(1, 300, 1.0), (2, 300, 1.0), (3, 150, 3.0), (4, 60, 1.0), (5, 400, 1.5)],
+)
+def test_horizon_proofs_do_not_change_the_graph(seed, n, spread, monkeypatch):
+    """Skipping candidates proved blocked gives the same graph, path and length."""
+    import swarmshaper.planning.tangent_graph as tg
+
+    d, s, g = _dense_scene(seed, n)
+    d[:, :2] *= spread  # spread > 1: open space, where the proofs often fail
+    for prune in (True, False):
+        fast = plan(s * spread, g * spread, d, prune=prune)
+        with monkeypatch.context() as m:
+            m.setattr(tg._Horizon, "proofs", lambda self, own, arcs: ([], False))
+            slow = plan(s * spread, g * spread, d, prune=prune)
+        assert fast.reachable == slow.reachable
+        if slow.reachable:
+            assert fast.length == slow.length
+            assert fast.stats.n_nodes == slow.stats.n_nodes
+            assert fast.stats.n_expanded == slow.stats.n_expanded
+            assert fast.stats.n_segment_tests <= slow.stats.n_segment_tests
+
+
+def test_progress_is_reported():
+    d, s, g = _dense_scene(7, 200)
+    calls = []
+    res = plan(s, g, d, progress=lambda done, total: calls.append((done, total)))
+    assert calls and calls[-1][0] == res.stats.n_circles
+    assert all(total == calls[0][1] for _, total in calls)
+
+
+def test_long_paths_have_a_bounded_polyline():
+    from swarmshaper.limits import MAX_PATH_SAMPLES
+
+    res = plan([-9e5, 0], [9e5, 0], [[0.0, 0.0, 10.0]])
+    assert len(res.path.polyline) <= MAX_PATH_SAMPLES + 10
+    short = plan([-9, 0], [9, 0], [[0.0, 0.0, 1.0]])
+    assert short.path.spacing == 0.05
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"start": [0, 2e6], "goal": [5, 0], "discs": [[2, 2, 1]]}, "start"),
+        ({"start": [0, 0], "goal": [5, 0], "discs": [[2, 2, 1], [-2e6, 0, 1]]}, "obstacles[1].x"),
+        ({"start": [0, 0], "goal": [5, 0], "discs": [[2, 2, 2e6]]}, "obstacles[0].r"),
+    ],
+)
+def test_coordinate_limit(kwargs, field):
+    with pytest.raises(InputError) as err:
+        plan(kwargs["start"], kwargs["goal"], kwargs["discs"])
+    assert err.value.field == field
+
+
+def test_obstacle_limit(monkeypatch):
+    monkeypatch.setenv("SWARMSHAPER_MAX_OBSTACLES", "2")
+    with pytest.raises(InputError) as err:
+        plan([0, 0], [9, 0], [[3, 3, 1], [5, 5, 1], [7, 7, 1]])
+    assert err.value.field == "obstacles" and "SWARMSHAPER_MAX_OBSTACLES" in err.value.problem

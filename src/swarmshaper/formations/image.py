@@ -31,6 +31,8 @@ Scaling
 from __future__ import annotations
 
 import os
+import warnings
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -39,28 +41,74 @@ from scipy.spatial import cKDTree
 
 from swarmshaper.errors import InputError
 from swarmshaper.formations._checks import check_count, check_positive, fmt
+from swarmshaper.limits import MAX_IMAGE_PIXELS
 
-__all__ = ["from_image", "ink_pixel_centres"]
+__all__ = ["from_image", "ink_pixel_centres", "read_gray"]
 
 _MAX_CANDIDATES = 250_000
 _DEFAULT_SPACING = 10.0
 
 
-def _read_gray(path: str | os.PathLike[str]) -> np.ndarray:
+def read_gray(
+    path: str | os.PathLike[str],
+    field: str,
+    *,
+    check_size: Callable[[tuple[int, int]], None] | None = None,
+) -> np.ndarray:
+    """An image file's pixels as 8-bit grey levels (mode ``"L"``), shape ``(H, W)``.
+
+    The pixel count is checked against
+    :data:`~swarmshaper.limits.MAX_IMAGE_PIXELS` from the header, before the
+    image is decoded; Pillow's decompression-bomb warning is an error too.
+
+    Parameters
+    ----------
+    path
+        The image file.
+    field
+        The field blamed for problems (``"formation.image"``, ``"points.image"``).
+    check_size
+        Called with ``(width, height)`` before decoding; may raise
+        :class:`InputError`.
+
+    Raises
+    ------
+    InputError
+        The file is missing, not an image Pillow can decode, or too large.
+    """
     try:
-        with Image.open(path) as img:
-            img.load()
-            gray = img.convert("L")
+        with warnings.catch_warnings():
+            # a header claiming a giant size is refused, not warned about
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            with Image.open(path) as img:
+                width, height = img.size
+                MAX_IMAGE_PIXELS.check(
+                    width * height,
+                    field,
+                    f"image '{path}' has {width} x {height} = {width * height} pixels, too many",
+                )
+                if check_size is not None:
+                    check_size((width, height))
+                img.load()
+                gray = np.asarray(img.convert("L"), dtype=np.uint8)
+    except InputError:
+        raise
     except FileNotFoundError:
-        raise InputError("formation.image", f"cannot read image '{path}': no such file") from None
+        raise InputError(field, f"cannot read image '{path}': no such file") from None
     except UnidentifiedImageError:
         raise InputError(
-            "formation.image", f"cannot read image '{path}': not an image file Pillow can open"
+            field, f"cannot read image '{path}': not an image file Pillow can open"
         ) from None
-    except (OSError, ValueError, Image.DecompressionBombError) as exc:
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning) as exc:
+        raise InputError(
+            field, f"cannot read image '{path}': {exc} {MAX_IMAGE_PIXELS.hint()}"
+        ) from None
+    except MemoryError:
+        raise InputError(field, f"cannot read image '{path}': too large to decode") from None
+    except Exception as exc:  # noqa: BLE001 - any decoder failure is the file's fault
         reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
-        raise InputError("formation.image", f"cannot read image '{path}': {reason}") from None
-    return np.asarray(gray, dtype=np.uint8)
+        raise InputError(field, f"cannot read image '{path}': {reason}") from None
+    return gray
 
 
 def ink_pixel_centres(
@@ -89,7 +137,7 @@ def ink_pixel_centres(
     threshold = check_positive(threshold, "formation.threshold")
     if threshold > 1.0:
         raise InputError("formation.threshold", f"must be at most 1, got {fmt(threshold)}")
-    gray = _read_gray(path)
+    gray = read_gray(path, "formation.image")
     height, width = gray.shape
     ink = gray < threshold * 255.0
     if invert:

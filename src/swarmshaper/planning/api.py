@@ -35,12 +35,19 @@ the scene scale count as touching.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from swarmshaper.errors import InputError
+from swarmshaper.limits import (
+    COORD_LIMIT,
+    MAX_OBSTACLES,
+    MAX_PATH_SAMPLES,
+    check_finite_coordinates,
+)
 from swarmshaper.planning.clusters import connected_components, disc_hull, separating_component
 from swarmshaper.planning.discs import (
     TWO_PI,
@@ -106,16 +113,17 @@ class PlanResult:
 
 
 def validate_point(value: object, field: str) -> np.ndarray:
-    """Return ``value`` as a finite ``(2,)`` float array or raise :class:`InputError`."""
+    """Return ``value`` as a finite ``(2,)`` float array or raise :class:`InputError`.
+
+    Both coordinates must lie within :data:`~swarmshaper.limits.COORD_LIMIT`.
+    """
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(field, "must be two numbers [x, y]") from None
     if arr.shape != (2,):
         raise InputError(field, "must be two numbers [x, y]")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(field, "must be finite")
-    return arr
+    return check_finite_coordinates(arr, field)
 
 
 def validate_discs(discs: object, field: str = "obstacles") -> np.ndarray:
@@ -124,17 +132,20 @@ def validate_discs(discs: object, field: str = "obstacles") -> np.ndarray:
     Raises
     ------
     InputError
-        Wrong shape, a non-finite coordinate (``obstacles[i].x``) or a radius that
-        is not positive and finite (``obstacles[i].r``).
+        Wrong shape, more than :data:`~swarmshaper.limits.MAX_OBSTACLES` discs, a
+        coordinate (``obstacles[i].x``) that is not finite or beyond
+        :data:`~swarmshaper.limits.COORD_LIMIT`, or a radius (``obstacles[i].r``)
+        that is not positive and within that limit.
     """
     try:
         arr = np.asarray(discs, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(field, "must be a list of [x, y, r]") from None
     if arr.size == 0:
         return np.zeros((0, 3))
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise InputError(field, "must be a list of [x, y, r]")
+    MAX_OBSTACLES.check(len(arr), field)
     for k, name in ((0, "x"), (1, "y")):
         bad = np.flatnonzero(~np.isfinite(arr[:, k]))
         if len(bad):
@@ -142,6 +153,7 @@ def validate_discs(discs: object, field: str = "obstacles") -> np.ndarray:
     bad = np.flatnonzero(~(np.isfinite(arr[:, 2]) & (arr[:, 2] > 0)))
     if len(bad):
         raise InputError(f"{field}[{bad[0]}].r", "must be positive and finite")
+    check_finite_coordinates(arr, field, columns=("x", "y", "r"))
     return arr
 
 
@@ -164,6 +176,7 @@ def plan(
     robot_radius: float = 0.0,
     prune: bool = True,
     spacing: float = 0.05,
+    progress: Callable[[int, int], None] | None = None,
 ) -> PlanResult:
     """Globally shortest path from ``start`` to ``goal`` among disc obstacles.
 
@@ -178,7 +191,11 @@ def plan(
     prune
         Filter covered discs and replace conglomerates by their hulls where exact.
     spacing
-        Sample spacing (m) of the path's polyline.
+        Sample spacing (m) of the path's polyline; coarser for a path so long
+        that it would need more than :data:`~swarmshaper.limits.MAX_PATH_SAMPLES`
+        samples.
+    progress
+        Called as ``progress(circles_done, circles_total)`` during the search.
 
     Returns
     -------
@@ -187,17 +204,27 @@ def plan(
     Raises
     ------
     InputError
-        Bad input, or start / goal inside (or on) an inflated obstacle.
+        Bad input (see :func:`validate_point`, :func:`validate_discs`), or start /
+        goal inside (or on) an inflated obstacle.
     """
     t0 = time.perf_counter()
     start_a = validate_point(start, "start")
     goal_a = validate_point(goal, "goal")
     d_in = validate_discs(discs)
-    rr = float(robot_radius)
+    try:
+        rr = float(robot_radius)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError("robot_radius", "must be a finite number >= 0") from None
     if not np.isfinite(rr) or rr < 0:
         raise InputError("robot_radius", "must be a finite number >= 0")
+    check_finite_coordinates(rr, "robot_radius")
     if not (np.isfinite(spacing) and spacing > 0):
         raise InputError("spacing", "must be positive")
+    if len(d_in) and float(np.max(d_in[:, 2])) + rr > COORD_LIMIT:
+        k = int(np.argmax(d_in[:, 2]))
+        raise InputError(
+            f"obstacles[{k}].r", "inflated by the robot radius, exceeds the coordinate limit"
+        )
     d_all = d_in.copy()
     d_all[:, 2] += rr
     scale = float(np.max(np.abs(np.concatenate([d_all.ravel(), start_a, goal_a])))) + 1.0
@@ -286,7 +313,11 @@ def plan(
         node_idx,
         [usable[i] for i in node_idx],
         spacing=spacing,
+        progress=progress,
     )
+    if path is not None and path.length > MAX_PATH_SAMPLES * spacing:
+        # keep the polyline (and path.csv) bounded for very long paths
+        path = Path(path.pieces, path.start, path.goal, spacing=path.length / MAX_PATH_SAMPLES)
     return PlanResult(
         path=path,
         reachable=path is not None,

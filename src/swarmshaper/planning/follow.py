@@ -127,15 +127,19 @@ class FollowParams:
         if self.max_time is not None:
             self.check_steps(self.max_time, "follow.max_time")
 
-    def check_steps(self, max_time: float, field: str) -> None:
-        """Refuse a time limit of more than :data:`~swarmshaper.limits.MAX_FOLLOW_STEPS` periods."""
+    def check_steps(self, max_time: float, field: str, *, default: bool = False) -> None:
+        """Refuse a time limit of more than :data:`~swarmshaper.limits.MAX_FOLLOW_STEPS` periods.
+
+        ``default``: ``max_time`` is the default for the path, not the user's.
+        """
         from swarmshaper.limits import MAX_FOLLOW_STEPS
 
         steps = float(np.ceil(max_time / self.tau))
+        what = "the default time limit for this path, " if default else "a time limit of "
         MAX_FOLLOW_STEPS.check(
             int(min(steps, 2**62)),
             field,
-            f"a time limit of {max_time:g} s at tau = {self.tau:g} s is {steps:.0f} steps",
+            f"{what}{max_time:g} s at tau = {self.tau:g} s, is {steps:.0f} steps",
         )
 
     def gains(self) -> tuple[float, float, float, float]:
@@ -278,9 +282,7 @@ def _follow_on_engine(
     from swarmshaper.engine.stop import StopParams
     from swarmshaper.planning.follower import GoalMeasure, PathFollower, PolylinePath
 
-    dyn = TwoWheeled(
-        TwoWheeled.Options(wheel_base=2.0 * params.radius, initial_heading=heading)
-    )
+    dyn = TwoWheeled(TwoWheeled.Options(wheel_base=2.0 * params.radius, initial_heading=heading))
     brain = PathFollower(
         BrainContext(sensing_range=1.0, dt=params.tau), PolylinePath(poly, goal), params
     )

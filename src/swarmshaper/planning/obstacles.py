@@ -15,6 +15,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from swarmshaper.errors import InputError
+from swarmshaper.limits import COORD_LIMIT, MAX_POINTS, check_finite_coordinates
 
 __all__ = ["discs_from_points", "points_from_occupancy_image"]
 
@@ -117,6 +118,8 @@ def points_from_occupancy_image(
     *,
     origin: tuple[float, float] = (0.0, 0.0),
     occupied_dark: bool = True,
+    field: str = "image",
+    limit: float = COORD_LIMIT,
 ) -> np.ndarray:
     """Centres of the occupied cells of an occupancy-grid image.
 
@@ -133,6 +136,11 @@ def points_from_occupancy_image(
         World coordinates of the image's lower-left corner.
     occupied_dark
         Whether dark pixels are obstacles (the ROS map convention).
+    field
+        The field blamed for problems with the file.
+    limit
+        Largest coordinate (m) the image may reach: ``origin`` plus its size
+        times ``resolution`` must stay within it.
 
     Returns
     -------
@@ -142,28 +150,41 @@ def points_from_occupancy_image(
     Raises
     ------
     InputError
-        ``obstacles_file`` missing or unreadable, or bad ``resolution`` /
-        ``threshold``.
+        The file is missing or not a readable image; it has more pixels than
+        :data:`~swarmshaper.limits.MAX_IMAGE_PIXELS` (checked from its header,
+        before decoding) or more occupied cells than
+        :data:`~swarmshaper.limits.MAX_POINTS`; it reaches beyond ``limit``; or
+        bad ``resolution`` / ``threshold`` / ``origin``.
     """
-    from PIL import Image, UnidentifiedImageError
+    from swarmshaper.formations.image import read_gray
 
     if not (np.isfinite(resolution) and resolution > 0):
         raise InputError("resolution", "must be positive")
     if not (0.0 <= threshold <= 1.0):
         raise InputError("threshold", "must be between 0 and 1")
+    check_finite_coordinates(np.asarray(origin, dtype=float), "origin", limit=limit)
     p = FsPath(path)
-    if not p.is_file():
-        raise InputError("obstacles_file", f"no such file: {p}")
-    try:
-        with Image.open(p) as im:
-            grey = np.asarray(im.convert("L"), dtype=float) / 255.0
-    except (UnidentifiedImageError, OSError) as exc:
-        raise InputError(
-            "obstacles_file", f"cannot read image ({exc.__class__.__name__})"
-        ) from None
-    occ = grey < threshold if occupied_dark else grey > threshold
+
+    def check_extent(size: tuple[int, int]) -> None:
+        reach = np.abs(origin).max() + max(size) * resolution
+        if not reach <= limit:
+            raise InputError(
+                field,
+                f"the {size[0]} x {size[1]} pixel image at resolution {resolution:g} m reaches "
+                f"{reach:g} m from the origin, beyond the coordinate limit of {limit:g} m",
+            )
+
+    grey8 = read_gray(p, field, check_size=check_extent)
+    # grey / 255 < threshold, via a table of the 256 grey levels: the same test
+    # without a float copy of the image
+    lut = np.arange(256) / 255.0
+    lut = lut < threshold if occupied_dark else lut > threshold
+    occ = lut[grey8]
+    MAX_POINTS.check(
+        int(np.count_nonzero(occ)), field, f"{int(np.count_nonzero(occ))} occupied cells"
+    )
     rows, cols = np.nonzero(occ)
-    h = grey.shape[0]
+    h = grey8.shape[0]
     x = origin[0] + (cols + 0.5) * resolution
     y = origin[1] + (h - rows - 0.5) * resolution
     return np.column_stack([x, y])

@@ -60,15 +60,25 @@ def plot_discs(
 
     ax = _axes(ax)
     gone = set(int(i) for i in removed)
+    patches = []
     for k, (x, y, r) in enumerate(np.asarray(discs, dtype=float)):
         if k in gone:
-            ax.add_patch(Circle((x, y), r, fill=False, ls="--", ec="0.5", lw=1))
+            patches.append(Circle((x, y), r, fill=False, ls="--", ec="0.5", lw=1))
         else:
-            ax.add_patch(Circle((x, y), r, fc="0.75", ec="k", lw=1, alpha=0.8))
+            patches.append(Circle((x, y), r, fc="0.75", ec="k", lw=1, alpha=0.8))
         if labels:
             ax.text(x, y, str(k + 1), ha="center", va="center", fontsize=8)
+    _add_patches(ax, patches)
     _finish(ax)
     return ax
+
+
+def _add_patches(ax: Any, patches: list[Any]) -> None:
+    """Add patches as one collection: the same picture, far faster with thousands of discs."""
+    from matplotlib.collections import PatchCollection
+
+    if patches:
+        ax.add_collection(PatchCollection(patches, match_original=True), autolim=True)
 
 
 def plot_clusters(
@@ -87,6 +97,7 @@ def plot_clusters(
     discs = np.asarray(discs, dtype=float)
     cmap = plt.get_cmap("tab10")
     painted: set[int] = set()
+    patches = []
     for c, members in enumerate(clusters):
         colour = cmap(c % 10)
         for i in members:
@@ -94,7 +105,7 @@ def plot_clusters(
                 continue
             painted.add(int(i))
             x, y, r = discs[i]
-            ax.add_patch(Circle((x, y), r, fc=colour, ec="k", lw=0.8, alpha=0.6))
+            patches.append(Circle((x, y), r, fc=colour, ec="k", lw=0.8, alpha=0.6))
         if hulls:
             hull = disc_hull(discs, np.asarray(members, dtype=int))
             pts = []
@@ -104,6 +115,7 @@ def plot_clusters(
                 pts.append(np.column_stack([x + r * np.cos(t), y + r * np.sin(t)]))
             ring = np.concatenate(pts + [pts[0][:1]])
             ax.plot(ring[:, 0], ring[:, 1], color=colour, lw=1.2)
+    _add_patches(ax, patches)
     _finish(ax)
     return ax
 
