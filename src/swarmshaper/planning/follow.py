@@ -282,7 +282,9 @@ def _follow_on_engine(
     from swarmshaper.engine.stop import StopParams
     from swarmshaper.planning.follower import GoalMeasure, PathFollower, PolylinePath
 
-    dyn = TwoWheeled(TwoWheeled.Options(wheel_base=2.0 * params.radius, initial_heading=heading))
+    dyn = TwoWheeled(
+        TwoWheeled.Options(wheel_base=2.0 * params.radius, initial_heading=heading)
+    )
     brain = PathFollower(
         BrainContext(sensing_range=1.0, dt=params.tau), PolylinePath(poly, goal), params
     )
