@@ -125,35 +125,42 @@ def simulate(scenario: Path, seed: int | None, out_dir: Path | None, as_json: bo
 @click.option(
     "--out",
     "out_dir",
-    type=click.Path(file_okay=False, path_type=Path),
+    type=click.Path(path_type=Path),  # checked by check_out_dir, in the one-line error format
     default=None,
     help="Write summary.json, path.csv, plan.png (and follow.png) here.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print exactly one JSON object on stdout.")
 def plan_cmd(scenario: Path, out_dir: Path | None, as_json: bool) -> None:
     """Shortest path among disc obstacles for SCENARIO (Chapter 6), optionally followed."""
-    from swarmshaper.planning.report import run_plan
+    from swarmshaper.errors import one_line
+    from swarmshaper.limits import display_text
+    from swarmshaper.outdir import check_out_dir
+    from swarmshaper.planning.report import run_plan, search_progress
     from swarmshaper.planning.scenario import load_plan_scenario
 
     try:
+        if out_dir is not None:
+            check_out_dir(out_dir)  # before any work; creates nothing
         sc = load_plan_scenario(scenario)
-        report = run_plan(sc)
+        with search_progress(not as_json and sys.stderr.isatty()) as update:
+            report = run_plan(sc, progress=update)
+        if out_dir is not None:
+            report.save(out_dir)  # all files or none
     except InputError as e:
         _fail_input(e if e.file else e.in_file(str(scenario)))
-    if out_dir is not None:
-        report.save(out_dir)
     m = report.metrics
     if as_json:
         click.echo(json.dumps(m))
         return
+    name = display_text(m["scenario"])
     if m["reachable"]:
         line = (
-            f"{m['scenario']}: length {m['length']:.4f} m, {m['n_segments']} segments, "
+            f"{name}: length {m['length']:.4f} m, {m['n_segments']} segments, "
             f"{m['n_arcs']} arcs; discs {m['n_discs_in']} in, {m['n_discs_kept']} kept, "
             f"{m['n_clusters']} clusters; planned in {m['plan_time_s']:.3f} s"
         )
     else:
-        line = f"{m['scenario']}: goal unreachable (enclosed by obstacles)"
+        line = f"{name}: goal unreachable (enclosed by obstacles)"
     if "reached" in m:
         line += (
             f"; follower {'reached the goal in ' + format(m['follow_time_s'], '.2f') + ' s'}"
@@ -162,7 +169,7 @@ def plan_cmd(scenario: Path, out_dir: Path | None, as_json: bool) -> None:
         )
     click.echo(line)
     if out_dir is not None:
-        click.echo(f"wrote {out_dir}/")
+        click.echo(f"wrote {one_line(out_dir)}/")
 
 
 @cli.group()
@@ -300,10 +307,12 @@ def bench_step_cmd(
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``swarmshaper`` console script."""
+    from swarmshaper.errors import one_line
+
     try:
         cli.main(args=argv, prog_name="swarmshaper", standalone_mode=False)
     except click.exceptions.UsageError as e:
-        click.echo(f"error: {e.format_message()}", err=True)
+        click.echo(f"error: {one_line(e.format_message())}", err=True)
         sys.exit(2)
     except click.exceptions.Abort:
         sys.exit(1)
@@ -314,7 +323,7 @@ def main(argv: list[str] | None = None) -> None:
     except SystemExit:
         raise
     except Exception as e:  # noqa: BLE001
-        click.echo(f"internal error: {type(e).__name__}: {e}", err=True)
+        click.echo(f"internal error: {type(e).__name__}: {one_line(e, 600)}", err=True)
         sys.exit(1)
     sys.exit(0)
 
