@@ -5,7 +5,9 @@ Reading the image
     transparency is ignored).  *Ink* is the dark pixels, those with value
     ``< threshold * 255`` -- black letters on a white page.  With
     ``invert=True`` ink is the light pixels instead (value
-    ``>= threshold * 255``), for white shapes on black.
+    ``>= threshold * 255``), for white shapes on black.  An image with more
+    pixels than :data:`~swarmshaper.limits.MAX_IMAGE_PIXELS` (25 million unless
+    raised) is refused from its header, before it is decoded.
 
 Coordinates
     Pixel ``(row, col)`` has centre ``(col + 0.5, H - row - 0.5)`` in pixel
