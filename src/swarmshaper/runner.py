@@ -71,18 +71,29 @@ class RunResult:
     start: np.ndarray
 
     def save(self, out_dir: str | Path, *, figure: bool = True) -> list[Path]:
-        """Write ``summary.json``, ``recording.npz`` and (optionally) ``trajectories.png``."""
+        """Write ``summary.json``, ``recording.npz`` and (optionally) ``trajectories.png``.
+
+        Everything is rendered first and written all together, so a failure
+        leaves nothing behind (:func:`swarmshaper.outdir.write_files`).
+        """
+        import io
         import json
 
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        paths = [out / "summary.json", self.recording.save(out / "recording.npz")]
-        paths[0].write_text(json.dumps(self.metrics, indent=2) + "\n")
+        from swarmshaper.outdir import write_files
+
+        files: dict[str, bytes] = {
+            "summary.json": (json.dumps(self.metrics, indent=2) + "\n").encode(),
+        }
+        buf = io.BytesIO()
+        self.recording.save(buf)
+        files["recording.npz"] = buf.getvalue()
         if figure:
             from swarmshaper.analysis.plots import plot_run
 
-            paths.append(plot_run(self.recording, out / "trajectories.png"))
-        return paths
+            png = io.BytesIO()
+            plot_run(self.recording, png)
+            files["trajectories.png"] = png.getvalue()
+        return write_files(out_dir, files)
 
 
 Progress = Callable[[str, float, float], None]

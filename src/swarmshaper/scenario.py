@@ -32,6 +32,7 @@ from swarmshaper.engine.sensors.neighbours import SensingParams
 from swarmshaper.engine.simulation import EngineParams
 from swarmshaper.engine.stop import STOP_RULES, StopParams
 from swarmshaper.errors import InputError
+from swarmshaper.limits import COORD_LIMIT
 from swarmshaper.options import Finite, NonNegative, Positive, StrictModel, validate_options
 from swarmshaper.protocols import PROTOCOLS
 from swarmshaper.registry import Registry
@@ -46,24 +47,27 @@ __all__ = [
     "scenario_from_dict",
 ]
 
+#: lengths (ranges, spacings, radii, noise) share the coordinates' bound
+Length = Annotated[Positive, Field(le=COORD_LIMIT)]
+Gap = Annotated[NonNegative, Field(le=COORD_LIMIT)]
 Point = Annotated[list[Finite], Field(min_length=2, max_length=2)]
 Bounds = Annotated[list[Finite], Field(min_length=4, max_length=4)]
 
 
 class SensingModel(StrictModel):
-    range: Positive = 20.0
-    noise_std: NonNegative = 0.0
+    range: Length = 20.0
+    noise_std: Gap = 0.0
     extra: list[str] = []
 
 
 class CommsModel(StrictModel):
-    range: Positive | None = None
+    range: Length | None = None
     loss: float = Field(0.0, ge=0, lt=1)
     delay: int = Field(0, ge=0)
 
 
 class ControlModel(StrictModel):
-    range: Positive = 18.0
+    range: Length = 18.0
     dt: float = Field(0.01, gt=0, le=1.0)
     schedule: Literal["sequential", "synchronous"] = "sequential"
 
@@ -72,13 +76,13 @@ class FormationModel(StrictModel):
     points: list[Point] | None = None
     shape: str | None = None
     n: int | None = Field(None, ge=1)
-    spacing: Positive = 10.0
-    radius: Positive | None = None
+    spacing: Length = 10.0
+    radius: Length | None = None
     image: str | None = None
-    width: Positive | None = None
+    width: Length | None = None
     threshold: float = Field(0.5, gt=0, lt=1)
     invert: bool = False
-    connect_range: Positive | None = None
+    connect_range: Length | None = None
     perturb: bool = False
 
 
@@ -86,10 +90,10 @@ class RobotsModel(StrictModel):
     count: int | None = Field(None, ge=1)
     init: Literal["random-connected", "positions"] | None = None
     positions: list[Point] | None = None
-    region: Positive = 40.0
-    min_spacing: NonNegative = 0.0
+    region: Length = 40.0
+    min_spacing: Gap = 0.0
     max_tries: int = Field(1000, ge=1, le=100_000)
-    radius: NonNegative = 0.0
+    radius: Gap = 0.0
     points: list[Annotated[int, Field(ge=0)]] | None = None
 
 
@@ -111,7 +115,7 @@ class ArenaModel(StrictModel):
 
 class JoinModel(StrictModel):
     positions: list[Point] = Field(min_length=1)
-    radius: NonNegative | None = None
+    radius: Gap | None = None
     heading: Finite | None = None
 
 
@@ -277,23 +281,14 @@ class Scenario:
         return scenario_from_dict(data, file=self.source, base_dir=Path(self.base_dir))
 
 
-def _coord_limit() -> float:
-    try:
-        from swarmshaper import limits
-    except ImportError:  # pragma: no cover - transitional
-        return 1e9
-    return float(limits.COORD_LIMIT)
-
-
 def _check_coords(arr: np.ndarray, field: str) -> None:
-    """Refuse coordinates beyond the documented bound (distances would lose precision)."""
-    lim = _coord_limit()
-    if arr.size and float(np.max(np.abs(arr))) > lim:
+    """Refuse coordinates beyond :data:`~swarmshaper.limits.COORD_LIMIT` (precision)."""
+    if arr.size and float(np.max(np.abs(arr))) > COORD_LIMIT:
         k = int(np.argmax(np.abs(arr).max(axis=-1))) if arr.ndim > 1 else 0
         raise InputError(
             f"{field}[{k}]",
-            f"coordinate beyond the supported bound of {lim:g} m "
-            "(distances would lose the precision the geometry needs)",
+            f"coordinate beyond the supported bound of {COORD_LIMIT:g} m "
+            "(distances would lose the precision the geometry needs; use a local frame)",
         )
 
 

@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 
 from swarmshaper.engine.recorder import Recording
+from swarmshaper.limits import display_text
 
-__all__ = ["plot_run", "plot_paths", "plot_objective_map", "plot_degree", "short_text"]
+__all__ = ["plot_run", "plot_paths", "plot_objective_map", "plot_degree"]
 
 
 def _plt():
@@ -18,16 +19,6 @@ def _plt():
     import matplotlib.pyplot as plt
 
     return plt
-
-
-def short_text(text: str, limit: int = 80) -> str:
-    """Display text for a figure: one line, at most ``limit`` characters.
-
-    Scenario names are free text; a very long or multi-line name would make
-    the figure's layout slow and unreadable.
-    """
-    one = " ".join(str(text).split())
-    return one if len(one) <= limit else one[: limit - 1] + "\u2026"
 
 
 def plot_paths(rec: Recording, ax, *, title: str | None = None, labels: bool = True) -> None:
@@ -101,8 +92,10 @@ def plot_degree(rec: Recording, ax, *, label: str | None = None) -> None:
     ax.grid(alpha=0.3)
 
 
-def plot_run(rec: Recording, path: str | Path) -> Path:
+def plot_run(rec: Recording, path):
     """One figure per run: paths, formation error and degree of d(X) over time.
+
+    ``path`` is a file path or a binary file object (written as PNG).
 
     Runs without map points show the mean command and the team size instead.
     """
@@ -112,7 +105,7 @@ def plot_run(rec: Recording, path: str | Path) -> Path:
     ax = fig.add_subplot(gs[:, 0])
     m = rec.meta
     title = f"{m.get('scenario', '')}: {m.get('protocol', '')}, seed {m.get('seed', '')}"
-    plot_paths(rec, ax, title=short_text(title))
+    plot_paths(rec, ax, title=display_text(title))
     ax1 = fig.add_subplot(gs[0, 1])
     t = rec.step_times
     if "formation_error" in rec.series:
@@ -131,7 +124,10 @@ def plot_run(rec: Recording, path: str | Path) -> Path:
         ax2.set_ylabel("robots")
         ax2.set_xlabel("t (s)")
         ax2.grid(alpha=0.3)
-    path = Path(path)
-    fig.savefig(path, dpi=120)
+    if hasattr(path, "write"):
+        fig.savefig(path, dpi=120, format="png")
+    else:
+        path = Path(path)
+        fig.savefig(path, dpi=120)
     plt.close(fig)
     return path

@@ -171,9 +171,9 @@ class Recording:
         return self.sample_uid[self.sample_offsets[k] : self.sample_offsets[k + 1]]
 
     # -- files ----------------------------------------------------------------
-    def save(self, path: str | Path) -> Path:
-        """Write the recording to ``path`` (``.npz``)."""
-        path = Path(path)
+    def save(self, path: str | Path | Any) -> Path | Any:
+        """Write the recording to ``path`` (``.npz``), or to a binary file object."""
+        path = path if hasattr(path, "write") else Path(path)
         arrays = {k: getattr(self, k) for k in self._ARRAYS}
         arrays.update({f"series_{k}": v for k, v in self.series.items()})
         meta = dict(self.meta, dt=self.dt, schema=SCHEMA_VERSION)

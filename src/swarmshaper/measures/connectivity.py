@@ -22,28 +22,65 @@ def is_connected(n: int, observer: np.ndarray, target: np.ndarray) -> bool:
     return bool(k == 1)
 
 
+def _connected_small(n: int, offsets: np.ndarray, target: np.ndarray) -> bool:
+    """Breadth-first search over CSR links; cheaper than scipy for a few robots."""
+    seen = [False] * n
+    seen[0] = True
+    todo = [0]
+    off = offsets.tolist()
+    tgt = target.tolist()
+    count = 1
+    while todo:
+        i = todo.pop()
+        for j in tgt[off[i] : off[i + 1]]:
+            if not seen[j]:
+                seen[j] = True
+                count += 1
+                todo.append(j)
+    return count == n
+
+
 class ConnectivityMeasure(Measure):
-    """Per step: connected or not; over the run: connected throughout."""
+    """Per step: connected or not; over the run: connected throughout.
+
+    The answer is reused while the links are the same as the step before
+    (same team, same sorted link keys), which is most steps.
+    """
 
     name = "connectivity"
+
+    #: teams up to this size are searched in Python (scipy's call overhead dominates)
+    SMALL = 64
 
     def __init__(self) -> None:
         self.connected = True
         self.throughout = True
+        self._keys: np.ndarray | None = None
+        self._version = -1
 
     def observe(self, frame: Frame) -> None:
         links = frame.links
         n = links.n
-        if n <= 1:
+        version = frame.world.version
+        if (
+            self._keys is not None
+            and version == self._version
+            and self._keys.shape == links.row_keys.shape
+            and np.array_equal(self._keys, links.row_keys)
+        ):
+            ok = self.connected
+        elif n <= 1:
             ok = True
         elif links.n_links < 2 * (n - 1):  # symmetric links: a tree needs 2 (n - 1)
             ok = False
+        elif n <= self.SMALL:
+            ok = _connected_small(n, links.offsets, links.target)
         else:
             # the links are already CSR by observer: no conversion needed
-            g = csr_matrix(
-                (np.ones(links.n_links, dtype=np.int8), links.target, links.offsets), shape=(n, n)
-            )
-            ok = connected_components(g, directed=False, return_labels=False) == 1
+            g = csr_matrix((np.ones(links.n_links), links.target, links.offsets), shape=(n, n))
+            ok = connected_components(g, directed=True, connection="strong", return_labels=False)
+            ok = ok == 1  # symmetric links: strong components are the components
+        self._keys, self._version = links.row_keys, version
         self.connected = bool(ok)
         self.throughout &= self.connected
 
