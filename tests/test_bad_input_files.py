@@ -508,3 +508,18 @@ def test_device_is_not_read_forever(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("SWARMSHAPER_MAX_FILE_BYTES", "4096")
     code, _, err, _ = run_cli(capsys, "plan", "/dev/zero", "--json")
     assert code == 2 and err.count("\n") == 1 and "/dev/zero" in err
+
+
+@pytest.mark.parametrize("method", ["greedy", "grid"])
+def test_covering_that_needs_too_many_discs(tmp_path, capsys, monkeypatch, method):
+    monkeypatch.setenv("SWARMSHAPER_MAX_OBSTACLES", "4")
+    (tmp_path / "p.csv").write_text("x,y\n" + "".join(f"{3 * k},9\n" for k in range(6)))
+    text = BASE + f'[points]\nfile = "p.csv"\nmax_radius = 1.0\nmethod = "{method}"\n'
+    line = assert_refused(capsys, scenario(tmp_path, text), "points.max_radius")
+    assert "SWARMSHAPER_MAX_OBSTACLES" in line
+
+
+def test_grid_cells_too_small(tmp_path, capsys):
+    (tmp_path / "p.csv").write_text("x,y\n0,9\n1000,9\n")
+    text = BASE + '[points]\nfile = "p.csv"\nmax_radius = 1e-300\nmethod = "grid"\n'
+    assert_refused(capsys, scenario(tmp_path, text), "points.max_radius")

@@ -124,8 +124,8 @@ class SizeLimit:
         )
 
 
-#: obstacle discs of one planning problem (all sources together); about a minute
-#: of planning for a dense random scene of this size
+#: obstacle discs of one planning problem (all sources together): a dense random
+#: scene of this size plans in about 1.5 minutes (CPU) and 0.6 GB
 MAX_OBSTACLES = SizeLimit("SWARMSHAPER_MAX_OBSTACLES", 100_000, "obstacle discs")
 #: obstacle points (a points file's rows, an occupancy image's occupied cells)
 MAX_POINTS = SizeLimit("SWARMSHAPER_MAX_POINTS", 1_000_000, "obstacle points")

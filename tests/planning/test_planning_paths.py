@@ -338,6 +338,11 @@ def _dense_scene(seed: int, n: int):
     return d[keep], s, g
 
 
+def _no_proofs(self, own, arcs):
+    """A horizon that proves nothing: every candidate is tested."""
+    return [], False, (np.zeros((0, 2)), np.zeros((0, 2)))
+
+
 @pytest.mark.parametrize(
     ("seed", "n", "spread"),
     [(1, 300, 1.0), (2, 300, 1.0), (3, 150, 3.0), (4, 60, 1.0), (5, 400, 1.5)],
@@ -351,7 +356,7 @@ def test_horizon_proofs_do_not_change_the_graph(seed, n, spread, monkeypatch):
     for prune in (True, False):
         fast = plan(s * spread, g * spread, d, prune=prune)
         with monkeypatch.context() as m:
-            m.setattr(tg._Horizon, "proofs", lambda self, own, arcs: ([], False))
+            m.setattr(tg._Horizon, "proofs", _no_proofs)
             slow = plan(s * spread, g * spread, d, prune=prune)
         assert fast.reachable == slow.reachable
         if slow.reachable:

@@ -230,14 +230,19 @@ def _split(centre: np.ndarray, half: np.ndarray) -> np.ndarray:
     """Interval set of the arcs ``[centre - half, centre + half]`` (half in [0, pi])."""
     if np.any(half >= np.pi - _ANG_TOL):
         return np.array([[0.0, TWO_PI]])
-    out = []
     lo = _norm(centre - half)
     hi = lo + 2.0 * half
     wrap = hi > TWO_PI
-    out.append(np.column_stack([lo[~wrap], hi[~wrap]]))
-    out.append(np.column_stack([lo[wrap], np.full(wrap.sum(), TWO_PI)]))
-    out.append(np.column_stack([np.zeros(wrap.sum()), hi[wrap] - TWO_PI]))
-    return np.concatenate(out)
+    n, w = len(lo), int(np.count_nonzero(wrap))
+    # the rows [lo, hi] that do not wrap, then [lo, 2 pi] and [0, hi - 2 pi] of those that do
+    out = np.empty((n + w, 2))
+    out[: n - w, 0] = lo[~wrap]
+    out[: n - w, 1] = hi[~wrap]
+    out[n - w : n, 0] = lo[wrap]
+    out[n - w : n, 1] = TWO_PI
+    out[n:, 0] = 0.0
+    out[n:, 1] = hi[wrap] - TWO_PI
+    return out
 
 
 def _merge(iv: np.ndarray, tol: float = _ANG_TOL) -> np.ndarray:

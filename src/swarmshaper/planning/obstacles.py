@@ -15,7 +15,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from swarmshaper.errors import InputError
-from swarmshaper.limits import COORD_LIMIT, MAX_POINTS, check_finite_coordinates
+from swarmshaper.limits import COORD_LIMIT, MAX_OBSTACLES, MAX_POINTS, check_finite_coordinates
 
 __all__ = ["discs_from_points", "points_from_occupancy_image"]
 
@@ -64,6 +64,13 @@ def discs_from_points(
     -------
     np.ndarray
         ``(n, 3)`` discs ``[x, y, r]``; every input point lies in at least one.
+
+    Raises
+    ------
+    InputError
+        Bad parameters, more points than :data:`~swarmshaper.limits.MAX_POINTS`,
+        or a covering that needs more discs than
+        :data:`~swarmshaper.limits.MAX_OBSTACLES` (found before filtering).
     """
     from swarmshaper.planning.discs import filter_discs
 
@@ -78,6 +85,16 @@ def discs_from_points(
         raise InputError("max_radius", "must be positive")
     if not (0 <= min_radius <= max_radius):
         raise InputError("min_radius", "must be between 0 and max_radius")
+    MAX_POINTS.check(len(pts), "points")
+    most = MAX_OBSTACLES.value
+
+    def too_many() -> InputError:
+        return InputError(
+            "max_radius",
+            f"covering the points needs more than {most} discs {MAX_OBSTACLES.hint()}; "
+            "use a larger max_radius",
+        )
+
     out = []
     if method == "greedy":
         tree = cKDTree(pts)
@@ -85,6 +102,8 @@ def discs_from_points(
         for seed in range(len(pts)):
             if not free[seed]:
                 continue
+            if len(out) >= most:
+                raise too_many()
             near = np.array(tree.query_ball_point(pts[seed], max_radius), dtype=int)
             near = near[free[near]]
             c, r = _enclosing(pts[near])
@@ -94,10 +113,15 @@ def discs_from_points(
             out.append((c[0], c[1], max(r, min_radius)))
     elif method == "grid":
         side = np.sqrt(2.0) * max_radius
-        cell = np.floor((pts - pts.min(0)) / side).astype(np.int64)
+        cells = np.floor((pts - pts.min(0)) / side)
+        if cells.max() >= 2**31:  # the cell keys below must fit in 64 bits
+            raise InputError("max_radius", "too small for the extent of the points")
+        cell = cells.astype(np.int64)
         key = cell[:, 0] * (int(cell[:, 1].max()) + 1) + cell[:, 1]
         order = np.argsort(key, kind="stable")
         bounds = np.flatnonzero(np.diff(key[order])) + 1
+        if len(bounds) + 1 > most:
+            raise too_many()
         for grp in np.split(order, bounds):
             c, r = _enclosing(pts[grp])
             out.append((c[0], c[1], max(min(r, max_radius), min_radius)))

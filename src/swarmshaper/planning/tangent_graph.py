@@ -233,13 +233,28 @@ def _wrap_intervals(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     lo0 = np.mod(lo, TWO_PI)
     hi0 = lo0 + (hi - lo)
     wrap = hi0 > TWO_PI
-    return np.concatenate(
-        [
-            np.column_stack([lo0[~wrap], hi0[~wrap]]),
-            np.column_stack([lo0[wrap], np.full(int(wrap.sum()), TWO_PI)]),
-            np.column_stack([np.zeros(int(wrap.sum())), hi0[wrap] - TWO_PI]),
-        ]
-    )
+    n, w = len(lo0), int(np.count_nonzero(wrap))
+    out = np.empty((n + w, 2))
+    out[:n, 0] = lo0
+    out[:n, 1] = np.minimum(hi0, TWO_PI)
+    out[n:, 0] = 0.0
+    out[n:, 1] = hi0[wrap] - TWO_PI
+    return out
+
+
+def _meets(iv: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Whether each closed arc ``[lo, hi]`` (shorter than ``2 pi``) meets the merged set ``iv``."""
+    if len(iv) == 0:
+        return np.zeros(len(lo), dtype=bool)
+    lo0 = np.mod(lo, TWO_PI)
+    hi0 = lo0 + (hi - lo)
+
+    def meets(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        pos = np.searchsorted(iv[:, 1], a, side="left")  # first interval ending at or after a
+        posc = np.minimum(pos, len(iv) - 1)
+        return (pos < len(iv)) & (iv[posc, 0] <= b)
+
+    return meets(lo0, hi0) | ((hi0 > TWO_PI) & meets(np.zeros_like(lo0), hi0 - TWO_PI))
 
 
 def _inside(iv: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -286,7 +301,7 @@ class _Horizon:
 
     def proofs(
         self, own: int, arcs: np.ndarray
-    ) -> tuple[list[tuple[float, np.ndarray, np.ndarray]], bool]:
+    ) -> tuple[list[tuple[float, np.ndarray, np.ndarray]], bool, tuple[np.ndarray, np.ndarray]]:
         """Rays of circle ``own`` proved blocked, for growing sets of nearest discs.
 
         Parameters
@@ -306,9 +321,13 @@ class _Horizon:
             Whether the last set's ``plus`` and ``minus`` both contain every
             usable arc: then no free tangent segment of the circle is longer than
             its ``reach``.
+        gaps
+            The usable angles (slightly widened) outside the last set's ``plus``
+            and ``minus``: only rays leaving there may be free beyond its reach.
         """
+        nothing = (np.zeros((0, 2)), np.zeros((0, 2)))
         if self.tree is None or len(arcs) == 0:
-            return [], False
+            return [], False, nothing
         c, r = self.discs[own, :2], float(self.discs[own, 2])
         # the search accepts angles 1e-12 outside a usable arc: cover a little more
         target = _merge(np.clip(np.asarray(arcs) + [-1e-9, 1e-9], 0.0, TWO_PI), tol=0.0)
@@ -325,6 +344,7 @@ class _Horizon:
         w = a_out > a_in
         rank, phi, a_out, a_in = rank[w], phi[w], a_out[w], a_in[w]
         out: list[tuple[float, np.ndarray, np.ndarray]] = []
+        gaps = nothing
         for level in self.levels:
             m = min(level + 1, kq)
             sel = rank < m
@@ -332,11 +352,15 @@ class _Horizon:
             plus = _merge(_wrap_intervals(ph - ao, ph - ai), tol=0.0)
             minus = _merge(_wrap_intervals(ph + ai, ph + ao), tol=0.0)
             out.append((float(dist[m - 1]), plus, minus))
-            if all(len(_intersect(target, _complement(u, tol=0.0))) == 0 for u in (plus, minus)):
-                return out, True
+            gaps = (
+                _intersect(target, _complement(plus, tol=0.0)),
+                _intersect(target, _complement(minus, tol=0.0)),
+            )
+            if len(gaps[0]) == 0 and len(gaps[1]) == 0:
+                return out, True, gaps
             if m == kq:
                 break
-        return out, False
+        return out, False, gaps
 
 
 @dataclass(frozen=True)
@@ -518,7 +542,7 @@ def shortest_path(
             on_circle[k].append(u)
 
     def materialize(k: int) -> None:
-        proofs, complete = horizon.proofs(int(node_discs[k]), usable[k])
+        proofs, complete, (gap_plus, gap_minus) = horizon.proofs(int(node_discs[k]), usable[k])
         if complete:  # only circles within reach can end a free segment
             reach = proofs[-1][0] + nd[k, 2] + rmax + shrink
             others = np.sort(np.asarray(node_tree.query_ball_point(nd[k, :2], reach), dtype=int))
@@ -526,6 +550,22 @@ def shortest_path(
         else:
             others = np.flatnonzero(~done)
             others = others[others != k]
+            if proofs and len(others):
+                # a circle beyond reach can only be met by a ray leaving through a gap:
+                # its tangent points on circle k lie within eps of bearing -/+ pi / 2
+                v = nd[others, :2] - nd[k, :2]
+                dist = np.hypot(v[:, 0], v[:, 1])
+                rsum = nd[k, 2] + nd[others, 2]
+                far = np.flatnonzero(dist > proofs[-1][0] + rsum + shrink)
+                beta = np.arctan2(v[far, 1], v[far, 0])
+                eps = np.arcsin(np.minimum(rsum[far] / dist[far], 1.0)) + 1e-9
+                up, down = beta - 0.5 * np.pi, beta + 0.5 * np.pi
+                seen = _meets(gap_plus, up - eps, up + eps) | _meets(
+                    gap_minus, down - eps, down + eps
+                )
+                keep = np.ones(len(others), dtype=bool)
+                keep[far[~seen]] = False
+                others = others[keep]
         if len(others):
             th1, th2, _ = bitangents(nd[k], nd[others])
             kk2 = np.repeat(others, 4)
