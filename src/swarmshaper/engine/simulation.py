@@ -674,7 +674,8 @@ class Simulation:
                 for i, p in pending:
                     rec.event(k, int(uid[i]), "remap", int(claims[i]), p)
                     claims[i] = p
-            g.workspace.changed = np.union1d(g.workspace.changed, changed).astype(np.intp)
+            if changed:
+                g.workspace.changed = np.union1d(g.workspace.changed, changed).astype(np.intp)
 
     def _control(self, batch: ViewBatch):
         w = self.world
