@@ -86,10 +86,14 @@ def cli() -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print exactly one JSON object on stdout.")
 def simulate(scenario: Path, seed: int | None, out_dir: Path | None, as_json: bool) -> None:
     """Run one SCENARIO (a TOML file)."""
+    from swarmshaper.limits import display_text
+    from swarmshaper.outdir import check_out_dir
     from swarmshaper.runner import run
     from swarmshaper.scenario import load_scenario
 
     try:
+        if out_dir is not None:
+            check_out_dir(out_dir)  # before any work; creates nothing
         sc = load_scenario(scenario)
         if seed is not None:
             sc = sc.with_seed(seed)
@@ -103,13 +107,16 @@ def simulate(scenario: Path, seed: int | None, out_dir: Path | None, as_json: bo
     finally:
         close()
     if out_dir is not None:
-        result.save(out_dir)
+        try:
+            result.save(out_dir)  # all files or none
+        except InputError as e:
+            _fail_input(e)
     m = result.metrics
     if as_json:
         click.echo(json.dumps(m))
     else:
         click.echo(
-            f"{m['scenario']} [{m['protocol']}, seed {m['seed']}]: "
+            f"{display_text(m['scenario'])} [{m['protocol']}, seed {m['seed']}]: "
             f"{'converged' if m['converged'] else 'NOT converged'} ({m['outcome']}); "
             f"t_m={m['t_m']} t_s={m['t_s']} sim_time={m['sim_time']} s; "
             f"formation error {_fmt(m['formation_error'], '.3g')} m, "
@@ -202,8 +209,10 @@ def reproduce() -> None:
 def reproduce_ch2(runs: int, out_dir: Path, seed: int) -> None:
     """Section 2.4: Tables 2.1-2.2 beside the thesis's, Figures 2.2-2.4, statistics."""
     from swarmshaper.experiments.ch2 import reproduce
+    from swarmshaper.outdir import check_out_dir
 
     try:
+        check_out_dir(out_dir)
         paths = reproduce(out_dir, runs=runs, root_seed=seed, progress=sys.stderr.isatty())
     except InputError as e:
         _fail_input(e)
@@ -230,7 +239,12 @@ def reproduce_ch2(runs: int, out_dir: Path, seed: int) -> None:
 def reproduce_ch4(out_dir: Path, sweep_seeds: int, random_runs: int) -> None:
     """Section 4.5: both teams from the exact starts, Figures 4.2-4.7."""
     from swarmshaper.experiments.ch4 import random_study, reproduce
+    from swarmshaper.outdir import check_out_dir
 
+    try:
+        check_out_dir(out_dir)
+    except InputError as e:
+        _fail_input(e)
     tty = sys.stderr.isatty()
     paths = reproduce(out_dir, sweep_seeds=sweep_seeds, progress=tty)
     if random_runs:
@@ -250,7 +264,12 @@ def reproduce_ch4(out_dir: Path, sweep_seeds: int, random_runs: int) -> None:
 def reproduce_ch6(out_dir: Path) -> None:
     """Chapter 6: filtering, clusters, optimal path and path following (Figs 6.6-6.19)."""
     from swarmshaper.experiments.ch6 import reproduce
+    from swarmshaper.outdir import check_out_dir
 
+    try:
+        check_out_dir(out_dir)
+    except InputError as e:
+        _fail_input(e)
     for p in reproduce(out_dir):
         click.echo(f"wrote {p}")
 
