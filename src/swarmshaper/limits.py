@@ -132,8 +132,8 @@ MAX_POINTS = SizeLimit("SWARMSHAPER_MAX_POINTS", 1_000_000, "obstacle points")
 #: pixels of an input image, checked from its header before decoding (5000 x 5000;
 #: Pillow's own decompression-bomb limit, about 89 million, applies on top)
 MAX_IMAGE_PIXELS = SizeLimit("SWARMSHAPER_MAX_IMAGE_PIXELS", 25_000_000, "pixels")
-#: sampling periods of one path-following run (max_time / tau): about half a
-#: minute and a few hundred MB
+#: sampling periods of one path-following run (max_time / tau): at most about
+#: three minutes on the engine's follower (170 us per step measured)
 MAX_FOLLOW_STEPS = SizeLimit("SWARMSHAPER_MAX_FOLLOW_STEPS", 1_000_000, "follower steps")
 #: bytes of one input text file (a scenario, an obstacle or points CSV)
 MAX_FILE_BYTES = SizeLimit("SWARMSHAPER_MAX_FILE_BYTES", 64 * 2**20, "bytes")
