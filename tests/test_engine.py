@@ -95,6 +95,13 @@ def _metrics_without_wall(m):
 
 
 def _scenario_for(protocol: str, seed: int):
+    if PROTOCOLS.get(protocol).command == "wheels":
+        from pathlib import Path
+
+        from swarmshaper.scenario import load_scenario
+
+        examples = Path(__file__).resolve().parents[1] / "examples"
+        return load_scenario(examples / "follow-waypoints.toml").with_seed(seed)
     if PROTOCOLS.get(protocol).fixed_team and protocol != "centralised":
         from swarmshaper.experiments.ch4 import thesis_scenario as ch4_scenario
 

@@ -514,3 +514,30 @@ def test_brain_context_matches_scenario():
         formation=D9,
     )
     assert sim.run().steps == 5
+
+
+# -- the Chapter 6 follower from a scenario file ---------------------------------------------
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def test_path_follower_protocol_reaches_the_goal():
+    from swarmshaper.scenario import load_scenario
+
+    sc = load_scenario(EXAMPLES / "follow-waypoints.toml")
+    res = run(sc)
+    m = res.metrics
+    assert m["converged"] and m["reached"] and m["outcome"] == "goal-reached"
+    goal = np.asarray(sc.protocol_options.waypoints[-1])
+    final = res.recording.positions[-1]
+    assert (np.hypot(*(final - goal).T) <= 0.5 + 20.0 * 0.01).all()  # stopped at the goal
+    assert res.recording.headings is not None
+
+
+def test_wheel_protocol_on_a_velocity_model_is_refused():
+    from swarmshaper.tomlfile import read_toml
+
+    raw = read_toml(EXAMPLES / "follow-waypoints.toml")
+    raw["dynamics"] = {"model": "single-integrator"}
+    with pytest.raises(InputError, match="commands wheel speeds"):
+        scenario_from_dict(raw)

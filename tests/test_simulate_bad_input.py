@@ -74,9 +74,8 @@ def test_bad_scenario_values(tmp_path, old, new, field):
 
 def test_a_recording_too_large_to_hold_is_refused(tmp_path):
     text = EXAMPLE.split("[formation]")[0] + '[formation]\nshape = "hexagonal"\nn = 2000\n'
-    text += "[robots]\ncount = 2000\n[record]\nevery = 1\n"
-    text = text.replace("t_max = 60.0", "t_max = 1000.0")
-    line = _expect_bad(tmp_path, text.replace("[stop]", "[stop]"), "record.every")
+    text += "[robots]\ncount = 2000\n[record]\nevery = 1\n[stop]\nt_max = 1000.0\n"
+    line = _expect_bad(tmp_path, text, "record.every")
     assert "MB" in line
 
 
@@ -87,12 +86,8 @@ def test_formation_of_a_billion_points_is_refused(tmp_path):
 
 
 def test_coordinates_near_the_float_limit(tmp_path):
-    text = EXAMPLE.replace(
-        "[robots]",
-        '[robots]\ninit = "positions"\npositions = '
-        + json.dumps([[1e300, 0.0]] + [[float(k), 0.0] for k in range(8)]),
-        1,
-    )
+    pos = json.dumps([[1e300, 0.0]] + [[float(k), 0.0] for k in range(8)])
+    text = EXAMPLE.replace('init = "random-connected"', f'init = "positions"\npositions = {pos}')
     _expect_bad(tmp_path, text, "robots.positions[0]")
 
 

@@ -128,21 +128,28 @@ def run(
     out = sim.run(progress)
     x = out.extra
     assign = out.measures.get("assignment")
-    extra = run_metrics(
-        start=x["start_positions"],
-        final_positions=x["final_positions"],
-        final_points=x["final_points"],
-        D=scenario.formation,
-        path_lengths=x["path_lengths"],
-        R=scenario.sensing.range,
-        r=scenario.control_range,
-        tolerance=scenario.stop.tolerance,
-    )
-    ferr = extra["formation_error"]
-    converged = bool(extra["one_to_one"] and ferr is not None and ferr <= scenario.stop.tolerance)
     summ: dict[str, Any] = {}
     for m in out.measures.values():
         summ.update(m.summary())
+    if scenario.formation.shape[0]:
+        extra = run_metrics(
+            start=x["start_positions"],
+            final_positions=x["final_positions"],
+            final_points=x["final_points"],
+            D=scenario.formation,
+            path_lengths=x["path_lengths"],
+            R=scenario.sensing.range,
+            r=scenario.control_range,
+            tolerance=scenario.stop.tolerance,
+        )
+        ferr = extra["formation_error"]
+        converged = bool(
+            extra["one_to_one"] and ferr is not None and ferr <= scenario.stop.tolerance
+        )
+    else:  # no formation to reach (a path follower): the goal is the objective
+        extra = _no_formation_metrics(x["path_lengths"], summ)
+        ferr = None
+        converged = bool(summ.get("reached", False))
     metrics: dict[str, Any] = {
         "scenario": scenario.name,
         "protocol": scenario.protocol,
@@ -178,11 +185,28 @@ def run(
         "reference_method": extra["reference_method"],
         "wall_time_s": out.wall_time_s,
     }
-    for key in ("min_body_gap", "collision_steps"):
+    for key in ("min_body_gap", "collision_steps", "reached", "time_to_goal"):
         if key in summ:
             metrics[key] = summ[key]
     out.recording.meta.update(start=sim.start.tolist())
     return RunResult(metrics=metrics, recording=out.recording, start=sim.start)
+
+
+def _no_formation_metrics(path_lengths: np.ndarray, summ: dict[str, Any]) -> dict[str, Any]:
+    """The assignment keys of the summary for a run without a formation (all null)."""
+    outcome = "goal-reached" if summ.get("reached") else "not-reached"
+    return {
+        "one_to_one": False,
+        "formation_error": None,
+        "shape_error": None,
+        "total_path_length": float(path_lengths.sum()),
+        "reference_path_length": None,
+        "path_ratio": None,
+        "reference_method": None,
+        "final_connectivity": None,
+        "theorem_2_3_3": None,
+        "outcome": outcome if "reached" in summ else "ended",
+    }
 
 
 def _round(t: float | None) -> float | None:

@@ -147,7 +147,7 @@ class ScenarioModel(StrictModel):
     comms: CommsModel = CommsModel()
     control: ControlModel = ControlModel()
     dynamics: dict[str, Any] = {}
-    formation: FormationModel
+    formation: FormationModel | None = None
     robots: RobotsModel = RobotsModel()
     arena: ArenaModel | None = None
     events: list[EventModel] = []
@@ -540,7 +540,14 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
             "robots.count",
             f"{n_robots} robots exceed the limit of {lim.max_robots} (raise [limits] max_robots)",
         )
-    D = _build_formation(m.formation, n_robots, m.sensing.range, f_rng, base, lim.max_points)
+    if m.formation is not None:
+        D = _build_formation(m.formation, n_robots, m.sensing.range, f_rng, base, lim.max_points)
+    elif proto_cls.claims == "map point":
+        raise InputError("formation", "required key is missing")
+    else:
+        D = np.empty((0, 2))
+    if n_robots is None and D.shape[0] == 0:
+        raise InputError("robots.count", "required when there is no formation")
     n = n_robots if n_robots is not None else D.shape[0]
     if proto_cls.fixed_team and proto_cls.claims == "map point" and not proto_cls.omniscient:
         from swarmshaper.protocols.ch4_groups import check_assumption_4_3_1, perturb_formation
@@ -551,7 +558,7 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
                 f"protocol '{m.protocol}' needs one robot per formation point: "
                 f"{n} robots, {D.shape[0]} points",
             )
-        if m.formation.perturb:
+        if m.formation is not None and m.formation.perturb:
             D = perturb_formation(D, f_rng)
         else:
             try:

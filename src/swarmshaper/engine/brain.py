@@ -180,3 +180,7 @@ class Brain(ABC):
     def assign(self, positions: np.ndarray) -> np.ndarray:
         """Omniscient baselines only: claims from the world at t0."""
         raise NotImplementedError
+
+    def extra_measures(self) -> list[Any]:
+        """Measures this brain's runs need besides the standard ones (e.g. a goal)."""
+        return []

@@ -378,6 +378,8 @@ class Simulation:
         ms += [ConnectivityMeasure(), BodiesMeasure(), ControlEdgeMeasure()]
         self.paths = PathMeasure(self.world)
         ms.append(self.paths)
+        for g in self._groups:
+            ms += g.brain.extra_measures()
         ms += self._extra_measures
         self._measures = {m.name: m for m in ms}
 

@@ -23,6 +23,7 @@ import numpy as np
 from swarmshaper.engine.brain import Brain, BrainContext, Workspace
 from swarmshaper.engine.localview import ViewBatch
 from swarmshaper.engine.measure import Frame, Measure
+from swarmshaper.options import NoOptions
 
 __all__ = ["FollowMemory", "GoalMeasure", "PathFollower", "PolylinePath"]
 
@@ -49,10 +50,13 @@ class FollowMemory:
         Index of the polyline vertex nearest the robot, searched forward only.
     e_prev
         ``(2,)`` heading vector one period ago (for the measured rotation of (6.2)).
+    arrived
+        Whether the robot has been within the goal tolerance; it then stops.
     """
 
     idx: int
     e_prev: np.ndarray
+    arrived: bool = False
 
 
 class PathFollower(Brain):
@@ -65,8 +69,10 @@ class PathFollower(Brain):
     command = "wheels"
     sensors = ("localisation",)
 
-    def __init__(self, context: BrainContext, path: PolylinePath, params: Any) -> None:
-        super().__init__(context)
+    def __init__(
+        self, context: BrainContext, path: PolylinePath, params: Any, options: Any = None
+    ) -> None:
+        super().__init__(context, options if options is not None else NoOptions())
         self.path = path
         self.params = params
 
@@ -99,9 +105,15 @@ class PathFollower(Brain):
         poses = batch.extra["pose"]
         out = np.empty((batch.n, 2))
         targets = np.empty((batch.n, 2))
+        goal, tol = self.path.goal, self.params.goal_tolerance
         for i in range(batch.n):
             mem = memories[i]
             pose = poses[i]
+            mem.arrived |= bool(np.hypot(*(pose[:2] - goal)) <= tol)
+            if mem.arrived:  # at the goal: stop there (a run with one robot ends here)
+                out[i] = 0.0
+                targets[i] = goal
+                continue
             q1 = self._target(pose, mem)
             v = q1 - pose[:2]
             nv = float(np.hypot(*v))
@@ -115,9 +127,10 @@ class PathFollower(Brain):
 
 
 class GoalMeasure(Measure):
-    """Distance of each robot to the goal; ``reached`` when every robot is within
-    ``tolerance`` (read by the ``goal-reached`` stop rule).  Also keeps the
-    follower's target points per step."""
+    """Each robot's first arrival within ``tolerance`` of the goal; ``reached``
+    once every alive robot has arrived (read by the ``goal-reached`` stop rule),
+    ``time_to_goal`` the time the last one did.  Also keeps the follower's
+    target points per step (of the first robot)."""
 
     name = "goal"
 
@@ -128,12 +141,16 @@ class GoalMeasure(Measure):
         self.distance = np.inf
         self.targets: list[np.ndarray] = []
         self.time_to_goal: float | None = None
+        self.arrivals: dict[int, float] = {}
 
     def observe(self, frame: Frame) -> None:
-        x = frame.world.positions
+        w = frame.world
+        x = w.positions
         d = np.hypot(*(x - self.goal).T) if x.shape[0] else np.array([np.inf])
         self.distance = float(d.max())
-        self.reached = bool(self.distance <= self.tolerance)
+        for u in w.uid[d <= self.tolerance].tolist():
+            self.arrivals.setdefault(int(u), frame.t)
+        self.reached = bool(w.n) and all(int(u) in self.arrivals for u in w.uid.tolist())
         if self.reached and self.time_to_goal is None:
             self.time_to_goal = frame.t
         tg = frame.reports.get("follow_targets")

@@ -5,6 +5,7 @@ from swarmshaper.protocols import (  # noqa: F401
     ch2_conflict,
     ch2_most_neighbour,
     ch4_arbitrary,
+    ch6_follow,
 )
 from swarmshaper.protocols.base import (
     PROTOCOLS,
