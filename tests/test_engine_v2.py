@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from swarmshaper.build import build_simulation, make_brain
 from swarmshaper.engine.adapters import ADAPTERS, NearIdentity
+from swarmshaper.engine.brain import Brain, BrainContext
 from swarmshaper.engine.dynamics import DYNAMICS
 from swarmshaper.engine.dynamics.two_wheeled import TwoWheeled
 from swarmshaper.engine.recorder import Recording
@@ -541,3 +542,52 @@ def test_wheel_protocol_on_a_velocity_model_is_refused():
     raw["dynamics"] = {"model": "single-integrator"}
     with pytest.raises(InputError, match="commands wheel speeds"):
         scenario_from_dict(raw)
+
+
+# -- roles: one brain per role, leaders sensed at any range --------------------------------
+
+
+class _Still(Brain):
+    name = "still"
+
+    def control(self, batch, memories, workspace):
+        return np.zeros((batch.n, 2))
+
+
+class _ToLeaders(Brain):
+    """Moves toward the centroid of the leaders it senses (any range)."""
+
+    name = "to-leaders"
+    sensors = ("leaders",)
+
+    def control(self, batch, memories, workspace):
+        off = batch.extra["leader_offsets"]
+        lead = batch.extra["leaders"]
+        u = np.zeros((batch.n, 2))
+        for i in range(batch.n):
+            d = lead[off[i] : off[i + 1]]
+            if d.size:
+                u[i] = d.mean(axis=0)
+        return u
+
+
+def test_one_brain_per_role_and_the_leaders_sensor():
+    ctx = BrainContext(sensing_range=5.0)
+    start = np.array([[0.0, 0.0], [100.0, 0.0], [0.0, 80.0], [-60.0, -60.0]])
+    sim = Simulation(
+        start,
+        _ToLeaders(ctx),
+        role=["leader", "follower", "follower", "follower"],
+        role_brains={"leader": _Still(ctx)},
+        sensing=SensingParams(5.0),
+        rng=np.random.default_rng(0),
+        stop=StopParams(rule="t-max", t_max=10.0),
+    )
+    views = sim.views()
+    assert views[1].leaders.tolist() == [[-100.0, 0.0]]  # far beyond R, still sensed
+    assert views[0].leaders.shape == (0, 2)  # a leader does not sense itself
+    out = sim.run()
+    x = sim.world.positions
+    np.testing.assert_array_equal(x[0], [0.0, 0.0])  # the leader stood still
+    assert np.hypot(*x[1:].T).max() < 0.01  # followers reached it: e^-10 of the way left
+    assert out.recording.uid_role.tolist() == [1, 2, 2, 2]
