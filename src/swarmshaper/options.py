@@ -1,7 +1,8 @@
 """Strict, frozen option models shared by every plug-in and scenario table.
 
-Every table of a scenario file, and every plug-in's own options, is a
-:class:`StrictModel`: unknown keys are refused, and values are never coerced
+Every table of a scenario file (``simulate`` and ``plan`` alike), and every
+plug-in's own options, is a :class:`StrictModel`: unknown keys are refused,
+``inf`` and ``nan`` are refused for every float, and values are never coerced
 (``"20"`` is not a number, ``true`` is not ``1``, ``4.0`` is not an integer;
 a TOML integer is accepted where a float is expected).  ``Finite``,
 ``Positive`` and ``NonNegative`` are float types that also refuse ``inf`` and
@@ -41,7 +42,7 @@ NonNegative = Annotated[float, Field(ge=0), AfterValidator(_finite)]
 class StrictModel(BaseModel):
     """Base of every options model: strict types, unknown keys refused, frozen."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
 
 class NoOptions(StrictModel):

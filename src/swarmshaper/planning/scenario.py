@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import Field, ValidationError
 
 from swarmshaper.errors import InputError
 from swarmshaper.limits import (
@@ -43,6 +43,7 @@ from swarmshaper.limits import (
     coordinate_problem,
     first_bad_coordinate,
 )
+from swarmshaper.options import StrictModel
 from swarmshaper.planning.api import validate_discs, validate_point
 from swarmshaper.planning.follow import FollowParams
 from swarmshaper.planning.obstacles import discs_from_points, points_from_occupancy_image
@@ -51,10 +52,9 @@ from swarmshaper.tomlfile import input_error, read_text_file, read_toml
 __all__ = ["PlanScenario", "load_plan_scenario", "plan_scenario_from_dict", "read_csv_columns"]
 
 
-class _Model(BaseModel):
-    # strict: no "3" for 3.0, no 1 for true; TOML integers are still accepted for
-    # floats.  No inf or nan anywhere (TOML has both literals).
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+#: the one strict base of every scenario table, shared with ``simulate``: no "3" for
+#: 3.0, no 1 for true (TOML integers are still accepted for floats), no inf or nan
+_Model = StrictModel
 
 
 #: ``[x, y]``: strict mode refuses lists for tuple fields, so a list of two
