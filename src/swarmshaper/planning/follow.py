@@ -49,13 +49,39 @@ when that is past the end).  The run stops when the robot is within
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
 from swarmshaper.errors import InputError
+from swarmshaper.options import StrictModel
 from swarmshaper.planning.path import Path
 
-__all__ = ["FollowParams", "FollowResult", "follow_path", "polyline_distance", "wheel_law"]
+__all__ = [
+    "FollowGains",
+    "FollowParams",
+    "FollowResult",
+    "follow_path",
+    "polyline_distance",
+    "wheel_law",
+]
+
+
+class FollowGains(StrictModel):
+    """The wheel-law (6.2) keys shared by ``plan``'s ``[follow]`` table and the
+    ``ch6-path-follower`` protocol's options (defaults: Section 6.5's values;
+    :class:`FollowParams` validates the values)."""
+
+    omega_0: float = 0.1
+    v_up: float = 20.0
+    sigma_l_1: float = 0.5
+    sigma_r_1: float = 0.5
+    sigma_l_2: float = 1.0
+    sigma_r_2: float = 1.0
+    sigma_reading: Literal["prose", "printed"] = "prose"
+    brake: bool = True
+    lookahead: float = 1.0
+    goal_tolerance: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -282,9 +308,7 @@ def _follow_on_engine(
     from swarmshaper.engine.stop import StopParams
     from swarmshaper.planning.follower import GoalMeasure, PathFollower, PolylinePath
 
-    dyn = TwoWheeled(
-        TwoWheeled.Options(wheel_base=2.0 * params.radius, initial_heading=heading)
-    )
+    dyn = TwoWheeled(TwoWheeled.Options(wheel_base=2.0 * params.radius, initial_heading=heading))
     brain = PathFollower(
         BrainContext(sensing_range=1.0, dt=params.tau), PolylinePath(poly, goal), params
     )

@@ -45,7 +45,7 @@ from swarmshaper.limits import (
 )
 from swarmshaper.options import StrictModel
 from swarmshaper.planning.api import validate_discs, validate_point
-from swarmshaper.planning.follow import FollowParams
+from swarmshaper.planning.follow import FollowGains, FollowParams
 from swarmshaper.planning.obstacles import discs_from_points, points_from_occupancy_image
 from swarmshaper.tomlfile import input_error, read_text_file, read_toml
 
@@ -78,19 +78,9 @@ class PointsModel(_Model):
     method: Literal["greedy", "grid"] = "greedy"
 
 
-class FollowModel(_Model):
+class FollowModel(FollowGains):
     radius: float = 3.0
     tau: float = 0.01
-    omega_0: float = 0.1
-    v_up: float = 20.0
-    sigma_l_1: float = 0.5
-    sigma_r_1: float = 0.5
-    sigma_l_2: float = 1.0
-    sigma_r_2: float = 1.0
-    sigma_reading: Literal["prose", "printed"] = "prose"
-    brake: bool = True
-    lookahead: float = 1.0
-    goal_tolerance: float = 0.5
     max_time: float | None = Field(None, gt=0)
     initial_heading: float | None = None
 

@@ -12,15 +12,16 @@ two-wheeled model (the brain commands wheel speeds) and their own pose (the
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated
 
 import numpy as np
 from pydantic import Field
 
 from swarmshaper.engine.brain import BrainContext
 from swarmshaper.engine.measure import Measure
-from swarmshaper.options import Finite, NonNegative, Positive, StrictModel
-from swarmshaper.planning.follow import FollowParams
+from swarmshaper.errors import InputError
+from swarmshaper.options import Finite, Positive
+from swarmshaper.planning.follow import FollowGains, FollowParams
 from swarmshaper.planning.follower import GoalMeasure, PathFollower, PolylinePath
 from swarmshaper.protocols.base import PROTOCOLS
 
@@ -29,21 +30,12 @@ __all__ = ["FollowOptions", "PathFollowerProtocol"]
 Point = Annotated[list[Finite], Field(min_length=2, max_length=2)]
 
 
-class FollowOptions(StrictModel):
-    """The path and the gains of (6.2) (defaults: the thesis's, Section 6.5)."""
+class FollowOptions(FollowGains):
+    """The path (waypoints in the arena frame, sampled every ``spacing`` m) and
+    the gains of (6.2), with the thesis's defaults (Section 6.5)."""
 
     waypoints: list[Point] = Field(min_length=2, max_length=100_000)
     spacing: Positive = 0.05
-    omega_0: NonNegative = 0.1
-    v_up: Positive = 20.0
-    sigma_l_1: NonNegative = 0.5
-    sigma_r_1: NonNegative = 0.5
-    sigma_l_2: NonNegative = 1.0
-    sigma_r_2: NonNegative = 1.0
-    sigma_reading: Literal["prose", "printed"] = "prose"
-    brake: bool = True
-    lookahead: Positive = 1.0
-    goal_tolerance: Positive = 0.5
 
 
 def _sample(waypoints: np.ndarray, spacing: float) -> np.ndarray:
@@ -65,23 +57,12 @@ class PathFollowerProtocol(PathFollower):
 
     def __init__(self, context: BrainContext, options: FollowOptions | None = None) -> None:
         if options is None:
-            raise ValueError("ch6-path-follower needs its waypoints")
+            raise InputError("protocol_options.waypoints", "required key is missing")
         o = options
         wp = np.asarray(o.waypoints, dtype=float)
-        params = FollowParams(
-            radius=1.0,  # unused by the law: the dynamics plug-in holds the wheel base
-            tau=context.dt,
-            omega_0=o.omega_0,
-            v_up=o.v_up,
-            sigma_l_1=o.sigma_l_1,
-            sigma_r_1=o.sigma_r_1,
-            sigma_l_2=o.sigma_l_2,
-            sigma_r_2=o.sigma_r_2,
-            sigma_reading=o.sigma_reading,
-            brake=o.brake,
-            lookahead=o.lookahead,
-            goal_tolerance=o.goal_tolerance,
-        )
+        gains = o.model_dump(include=set(FollowGains.model_fields))
+        # radius is unused by the law: the dynamics plug-in holds the wheel base
+        params = FollowParams(radius=1.0, tau=context.dt, **gains)
         super().__init__(context, PolylinePath(_sample(wp, o.spacing), wp[-1]), params, o)
 
     def extra_measures(self) -> list[Measure]:
