@@ -43,16 +43,18 @@ def plot_paths(rec: Recording, ax, *, title: str | None = None, labels: bool = T
         ax.plot(*pos[first, i], "o", mfc="none", mec=c, ms=6)
         ended = last < pos.shape[0] - 1
         ax.plot(*pos[last, i], "x" if ended else "o", color=c, ms=6)
-        if heads is not None and not ended:
+        if heads is not None and not ended:  # heading of a two-wheeled robot
             h = heads[last, i]
-            span = np.nanmax(np.abs(pos[..., :2])) if np.isfinite(pos).any() else 1.0
-            ax.arrow(
+            ax.quiver(
                 *pos[last, i],
-                *(0.02 * span * np.array([np.cos(h), np.sin(h)])),
+                np.cos(h),
+                np.sin(h),
                 color=c,
-                width=0.0,
-                head_width=0.01 * span,
-                length_includes_head=True,
+                angles="xy",
+                scale_units="width",
+                scale=18,
+                width=0.005,
+                zorder=3,
             )
         if labels and n <= 30:
             claim = int(pts[last, i])
