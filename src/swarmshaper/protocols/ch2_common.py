@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 
 from swarmshaper.engine.localview import LocalView, ViewBatch
 from swarmshaper.protocols.base import Ch2Options, MapPointBrain, conflict_flags
-from swarmshaper.protocols.ch2_initialisation import initial_mapping
+from swarmshaper.protocols.ch2_initialisation import MapIndex, initial_mapping
 from swarmshaper.protocols.controllers import displacement_consensus
 
 __all__ = ["Ch2Memory", "Ch2Protocol", "c_norm"]
@@ -59,11 +59,13 @@ class Ch2Protocol(MapPointBrain):
     def __init__(self, context, options=None) -> None:
         super().__init__(context, options)
         self._tree = cKDTree(self.D)
+        # D_{d'} of (2.9) per neighbourhood size: map knowledge every robot has
+        self._index = MapIndex(self.D, self.context.sensing_range, self._tree)
 
     def arrive(self, view: LocalView) -> int:
         """Initialisation (2.9) from the robot's own sensed displacements."""
         own, _, _ = initial_mapping(
-            view.displacements, self.D, self.context.sensing_range, self._tree
+            view.displacements, self.D, self.context.sensing_range, self._tree, self._index
         )
         return own
 

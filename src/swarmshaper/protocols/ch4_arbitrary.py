@@ -48,7 +48,7 @@ from swarmshaper.engine.keys import find_sorted
 from swarmshaper.engine.localview import LocalView, ViewBatch
 from swarmshaper.options import StrictModel
 from swarmshaper.protocols.base import PROTOCOLS, Decision, MapPointBrain
-from swarmshaper.protocols.ch2_initialisation import initial_mapping
+from swarmshaper.protocols.ch2_initialisation import MapIndex, initial_mapping
 from swarmshaper.protocols.ch4_groups import (
     formation_division,
     local_points,
@@ -382,6 +382,7 @@ def centred_fit(
     tree,
     *,
     iterations: int = 4,
+    index: MapIndex | None = None,
 ) -> tuple[np.ndarray, float]:
     """Map local points ``x`` ``(g, 2)`` (robot first) to distinct points of D.
 
@@ -396,7 +397,7 @@ def centred_fit(
     points, residual
         ``(g,)`` point of each member and the residual.
     """
-    own, neigh, _ = initial_mapping(x[1:], D, R, tree)
+    own, neigh, _ = initial_mapping(x[1:], D, R, tree, index)
     pi = np.concatenate([[own], neigh]).astype(np.intp)
     best = float(((x - D[pi] - (x - D[pi]).mean(axis=0)) ** 2).sum())
     for _ in range(iterations):
@@ -447,6 +448,7 @@ class ArbitraryPlusProtocol(_Ch4Base):
 
         o = self.options
         self._tree = cKDTree(self.D)
+        self._index = MapIndex(self.D, self.R, self._tree)
         self.p = float(o.activation_probability)
         self.gather = bool(o.gather)
         self.hysteresis = float(o.hysteresis)
@@ -461,7 +463,7 @@ class ArbitraryPlusProtocol(_Ch4Base):
 
     def map_neighbourhood(self, view: LocalView):
         x = local_points(view.displacements)
-        pi, _ = centred_fit(x, self.D, self.R, self._tree)
+        pi, _ = centred_fit(x, self.D, self.R, self._tree, index=self._index)
         return int(pi[0]), [(np.arange(x.shape[0], dtype=np.intp), pi)]
 
     def _complete(self, x: np.ndarray, own: int, pts: np.ndarray) -> np.ndarray:
@@ -491,11 +493,11 @@ class ArbitraryPlusProtocol(_Ch4Base):
         if not memory.locked and not gathered:
             own = memory.own
             if own < 0:
-                own = int(centred_fit(x, self.D, self.R, self._tree)[0][0])
+                own = int(centred_fit(x, self.D, self.R, self._tree, index=self._index)[0][0])
             pts = np.full(lab.size, -1, dtype=np.int64)
             des = np.zeros((lab.size, 2))  # rendezvous
         elif not memory.locked:
-            pi, _ = centred_fit(x, self.D, self.R, self._tree)
+            pi, _ = centred_fit(x, self.D, self.R, self._tree, index=self._index)
             own, pts = int(pi[0]), pi[1:].astype(np.int64)
             memory.locked = True
             memory.lock_age = 0
@@ -511,7 +513,7 @@ class ArbitraryPlusProtocol(_Ch4Base):
             pts = np.array([have.get(int(lb), -1) for lb in lab], dtype=np.int64)
             pts = self._complete(x, own, pts)
             if self.hysteresis < 1.0:
-                pi, res = centred_fit(x, self.D, self.R, self._tree)
+                pi, res = centred_fit(x, self.D, self.R, self._tree, index=self._index)
                 cur_pi = np.concatenate([[own], pts])
                 r = x - self.D[cur_pi]
                 cur = float(((r - r.mean(axis=0)) ** 2).sum())
