@@ -48,12 +48,17 @@ class BrainContext:
     formation
         ``(m, 2)`` the objective map D stored by every robot (map-point
         brains), or ``(0, 2)``.
+    lattice
+        The scalable objective formation of Chapter 3 (a
+        :class:`~swarmshaper.formations.scalable.ScalableFormation`: its
+        Upsilon, Pi and Delta-Upsilon, which every robot stores), or None.
     """
 
     sensing_range: float
     control_range: float = 0.0
     dt: float = 0.01
     formation: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    lattice: Any = None
 
 
 @dataclass(frozen=True, slots=True)
