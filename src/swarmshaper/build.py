@@ -57,6 +57,7 @@ def make_brain(scenario: Scenario) -> Brain:
         control_range=scenario.control_range,
         dt=dynamics.step_period(scenario.engine.dt),
         formation=scenario.formation,
+        lattice=scenario.lattice,
     )
     return PROTOCOLS.get(scenario.protocol)(ctx, scenario.protocol_options)
 
@@ -120,6 +121,7 @@ def build_simulation(
         sensors=sensors,
         stage_factory=lambda name: SAFETY.get(name)(sctx),
         initial_claims=sc.initial_points,
+        lattice=sc.lattice,
         meta=meta,
         **overrides,
     )

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmshaper.analysis.metrics import run_metrics
+from swarmshaper.analysis.metrics import lattice_metrics, run_metrics
 from swarmshaper.build import build_simulation, seeds, start_positions
 from swarmshaper.engine.recorder import Recording
 from swarmshaper.scenario import Scenario, load_scenario
@@ -131,7 +131,20 @@ def run(
     summ: dict[str, Any] = {}
     for m in out.measures.values():
         summ.update(m.summary())
-    if scenario.formation.shape[0]:
+    lattice = out.measures.get("lattice")
+    if lattice is not None:
+        extra = lattice_metrics(
+            start=x["start_positions"],
+            final_positions=x["final_positions"],
+            path_lengths=x["path_lengths"],
+            lattice_measure=lattice,
+            R=scenario.sensing.range,
+            connected=bool(out.measures["connectivity"].connected),
+        )
+        ferr = extra["formation_error"]
+        converged = bool(lattice.converged)
+        assign = lattice
+    elif scenario.formation.shape[0]:
         extra = run_metrics(
             start=x["start_positions"],
             final_positions=x["final_positions"],
@@ -159,9 +172,9 @@ def run(
         "one_to_one": extra["one_to_one"],
         "formation_error": ferr,
         "shape_error": extra["shape_error"],
-        "t_m": _round(assign.t_m if assign else None),
-        "t_s": _round(assign.t_s if assign else None),
-        "t_converged": _round(assign.t_converged if assign else None),
+        "t_m": _round(getattr(assign, "t_m", None)),
+        "t_s": _round(getattr(assign, "t_s", None) or summ.get("t_s_edges")),
+        "t_converged": _round(getattr(assign, "t_converged", None)),
         "sim_time": _round(out.sim_time),
         "steps": out.steps,
         "total_path_length": extra["total_path_length"],
@@ -176,7 +189,7 @@ def run(
         "outcome": extra["outcome"],
         "final_connectivity": extra["final_connectivity"],
         "theorem_2_3_3": extra["theorem_2_3_3"],
-        "final_mapping": [int(p) + 1 for p in x["final_points"]],
+        "final_mapping": extra.get("final_mapping", [int(p) + 1 for p in x["final_points"]]),
         "n_robots_start": out.n_robots_start,
         "n_robots_end": int(x["final_uids"].size),
         "events_applied": out.events_applied,
@@ -185,9 +198,11 @@ def run(
         "reference_method": extra["reference_method"],
         "wall_time_s": out.wall_time_s,
     }
-    for key in ("min_body_gap", "collision_steps", "reached", "time_to_goal"):
+    for key in ("min_body_gap", "collision_steps", "reached", "time_to_goal", "recoveries"):
         if key in summ:
             metrics[key] = summ[key]
+    if "lattice_defects" in extra:
+        metrics["lattice_defects"] = extra["lattice_defects"]
     out.recording.meta.update(start=sim.start.tolist())
     return RunResult(metrics=metrics, recording=out.recording, start=sim.start)
 

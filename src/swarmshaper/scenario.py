@@ -69,6 +69,7 @@ class CommsModel(StrictModel):
 class ControlModel(StrictModel):
     range: Length = 18.0
     dt: float = Field(0.01, gt=0, le=1.0)
+    tau: float | None = Field(None, gt=0, le=10.0)
     schedule: Literal["sequential", "synchronous"] = "sequential"
 
 
@@ -84,6 +85,16 @@ class FormationModel(StrictModel):
     invert: bool = False
     connect_range: Length | None = None
     perturb: bool = False
+    # scalable (Chapter 3): a named lattice, generators a and b, or a Delta-Upsilon table
+    lattice: Literal["triangular", "square", "thesis-3-26"] | None = None
+    a: Point | None = None
+    b: Point | None = None
+    delta_upsilon: list[Annotated[list[Point], Field(min_length=3, max_length=3)]] | None = None
+    compactness: Literal["empty", "spread"] = "empty"
+
+
+#: the keys of [formation] that describe a scalable formation
+_LATTICE_KEYS = ("lattice", "a", "b", "delta_upsilon")
 
 
 class RobotsModel(StrictModel):
@@ -103,6 +114,7 @@ class StopModel(StrictModel):
     tolerance: Positive = 0.1
     rest_speed: Positive = 0.05
     force_threshold: Positive = 10.0
+    edge_threshold: Positive = 0.1
 
 
 class RecordModel(StrictModel):
@@ -213,7 +225,9 @@ class Scenario:
     name, protocol, seed
         As in the file.
     formation
-        ``(m, 2)`` the objective map.
+        ``(m, 2)`` the objective map (``(0, 2)`` for a scalable formation).
+    lattice
+        The scalable formation (Chapter 3), or None.
     n_robots
         Team size at the start.
     start
@@ -262,6 +276,7 @@ class Scenario:
     stop: StopParams
     protocol_options: Any
     control_range: float = 18.0
+    lattice: Any = None
     dynamics: PluginSpec = PluginSpec("single-integrator", None)
     adapter: PluginSpec | None = None
     safety: tuple[PluginSpec, ...] = ()
@@ -342,6 +357,45 @@ def _build_formation(
     return D
 
 
+def _build_lattice(f: FormationModel, R: float) -> Any:
+    """The scalable formation a [formation] table describes (Chapter 3)."""
+    from swarmshaper.formations.scalable import ScalableFormation
+
+    kinds = [
+        k
+        for k, given in (
+            ("lattice", f.lattice is not None),
+            ("a and b", f.a is not None or f.b is not None),
+            ("delta_upsilon", f.delta_upsilon is not None),
+        )
+        if given
+    ]
+    if len(kinds) != 1:
+        raise InputError("formation", "give exactly one of lattice, a and b, or delta_upsilon")
+    others = [k for k in ("points", "shape", "image") if getattr(f, k) is not None]
+    if others:
+        raise InputError(f"formation.{others[0]}", "cannot be combined with a scalable formation")
+    opts = {"compactness": f.compactness}
+    try:
+        if f.lattice == "thesis-3-26":
+            return ScalableFormation.thesis_3_26(**opts)
+        if f.lattice == "triangular":
+            return ScalableFormation.triangular(f.spacing, R, **opts)
+        if f.lattice == "square":
+            return ScalableFormation.square(f.spacing, R, **opts)
+        if f.delta_upsilon is not None:
+            return ScalableFormation.from_delta_upsilon(
+                f.delta_upsilon, R, field="formation.delta_upsilon", **opts
+            )
+        if f.a is None or f.b is None:
+            raise InputError("formation.b" if f.a is not None else "formation.a", "required")
+        return ScalableFormation.from_generators(f.a, f.b, R, **opts)
+    except InputError as e:
+        field = e.field if e.field.startswith("formation") else f"formation.{e.field}"
+        field = field.replace("formation.R", "sensing.range")
+        raise InputError(field, e.problem) from None
+
+
 def scenario_from_dict(
     data: dict[str, Any], *, file: str | None = None, base_dir: Path | None = None
 ) -> Scenario:
@@ -386,6 +440,16 @@ def _protocol_options(m: ScenarioModel, proto_cls: Any) -> Any:
 
 def _dynamics(m: ScenarioModel, proto_cls: Any) -> tuple[PluginSpec, PluginSpec | None]:
     table = dict(m.dynamics)
+    if m.control.tau is not None:
+        # [control] tau: the sampling period of the discrete model (3.7)
+        table.setdefault("model", "discrete")
+        if table["model"] != "discrete":
+            raise InputError(
+                "control.tau", f"is the period of the discrete model, not '{table['model']}'"
+            )
+        if "tau" in table:
+            raise InputError("control.tau", "give tau once: here or in [dynamics]")
+        table["tau"] = m.control.tau
     table.setdefault("model", "single-integrator")
     adapter_name = table.pop("adapter", "none")
     adapter_opts = {k: table.pop(k) for k in ("lookahead",) if k in table}
@@ -540,9 +604,27 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
             "robots.count",
             f"{n_robots} robots exceed the limit of {lim.max_robots} (raise [limits] max_robots)",
         )
-    if m.formation is not None:
+    lattice = None
+    scalable = m.formation is not None and any(
+        getattr(m.formation, k) is not None for k in _LATTICE_KEYS
+    )
+    objective = getattr(proto_cls, "objective", "none")
+    if objective == "lattice" and not scalable:
+        raise InputError(
+            "formation",
+            f"protocol '{m.protocol}' needs a scalable formation: give lattice, a and b, "
+            "or delta_upsilon",
+        )
+    if scalable:
+        if objective != "lattice":
+            raise InputError(
+                "formation", f"protocol '{m.protocol}' takes a finite formation, not a lattice"
+            )
+        lattice = _build_lattice(m.formation, m.sensing.range)
+        D = np.empty((0, 2))
+    elif m.formation is not None:
         D = _build_formation(m.formation, n_robots, m.sensing.range, f_rng, base, lim.max_points)
-    elif proto_cls.claims == "map point":
+    elif objective == "map":
         raise InputError("formation", "required key is missing")
     else:
         D = np.empty((0, 2))
@@ -626,9 +708,11 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
             tolerance=m.stop.tolerance,
             rest_speed=m.stop.rest_speed,
             force_threshold=m.stop.force_threshold,
+            edge_threshold=m.stop.edge_threshold,
         ),
         protocol_options=popts,
         control_range=float(m.control.range),
+        lattice=lattice,
         dynamics=dyn,
         adapter=adapter,
         safety=safety,

@@ -10,7 +10,7 @@ from swarmshaper.analysis.connectivity import link_connectivity, theorem_2_3_3
 from swarmshaper.analysis.reference import best_fit_assignment, centralised_reference
 from swarmshaper.measures.assignment import formation_error
 
-__all__ = ["run_metrics", "diagnose"]
+__all__ = ["run_metrics", "diagnose", "lattice_metrics"]
 
 
 def diagnose(
@@ -104,4 +104,83 @@ def run_metrics(
         "final_connectivity": link_connectivity(final_positions, final_points, D, R, r),
         "theorem_2_3_3": theorem_2_3_3(start, D, R, r),
         "outcome": diagnose(final_positions, final_points, D, R, r, tolerance),
+    }
+
+
+def lattice_metrics(
+    *,
+    start: np.ndarray,
+    final_positions: np.ndarray,
+    path_lengths: np.ndarray,
+    lattice_measure: Any,
+    R: float,
+    connected: bool,
+) -> dict[str, Any]:
+    """Metrics of a run toward a scalable formation (Chapter 3), by an omniscient observer.
+
+    ``shape_error`` is the RMS distance to the nearest sites of the best-fitting
+    lattice translate; ``one_to_one`` says no two robots share a site of it.
+    The centralised reference is the least total straight-line travel from the
+    starts to the sites nearest the final formation (free translation, as for
+    a finite formation); when robots share a site, every site of the fitted
+    lattice in the final formation's bounding box (grown by one cell) is a
+    candidate.  ``final_mapping`` lists each robot's site in lattice
+    coordinates of the formation's generators.
+
+    Returns
+    -------
+    dict
+        The keys of :func:`run_metrics`, plus ``lattice_defects``.
+    """
+    n = final_positions.shape[0]
+    total = float(path_lengths.sum())
+    fit = lattice_measure.fit()
+    if fit is None:
+        return {
+            "one_to_one": False,
+            "formation_error": None,
+            "shape_error": None,
+            "total_path_length": total,
+            "reference_path_length": None,
+            "path_ratio": None,
+            "reference_method": None,
+            "final_connectivity": None,
+            "theorem_2_3_3": None,
+            "outcome": "no-robots",
+            "lattice_defects": 0,
+            "final_mapping": [],
+        }
+    t, rms, coords = fit
+    basis = lattice_measure.basis
+    sites = coords @ basis + t
+    one_to_one = bool(np.unique(coords, axis=0).shape[0] == n)
+    targets = sites
+    if not one_to_one:
+        cell = float(np.hypot(*basis).max())
+        lo, hi = final_positions.min(axis=0) - cell, final_positions.max(axis=0) + cell
+        targets, _ = lattice_measure.formation.sites_in_box(lo, hi, t)
+    ref = centralised_reference(start, targets)
+    ratio = total / ref.total_length if ref.total_length > 0 else None
+    defects = int(lattice_measure.lattice_defects)
+    if lattice_measure.converged:
+        outcome = "converged"
+    elif not connected:
+        outcome = "lost-connectivity"
+    elif defects:
+        outcome = "lattice-defects"
+    else:
+        outcome = "not-settled"
+    return {
+        "one_to_one": one_to_one,
+        "formation_error": lattice_measure.formation_error,
+        "shape_error": float(rms),
+        "total_path_length": total,
+        "reference_path_length": float(ref.total_length),
+        "path_ratio": ratio,
+        "reference_method": getattr(ref, "method", "exact"),
+        "final_connectivity": {"a_sensing": bool(connected)},
+        "theorem_2_3_3": None,
+        "outcome": outcome,
+        "lattice_defects": defects,
+        "final_mapping": coords.astype(int).tolist(),
     }

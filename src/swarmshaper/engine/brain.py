@@ -132,6 +132,10 @@ class Brain(ABC):
     payload: ClassVar[str | None] = None
     #: what the robot's claim is (``"map point"``), or None
     claims: ClassVar[str | None] = None
+    #: the objective a scenario must give: ``"map"`` (a finite objective map D,
+    #: Chapters 2 and 4), ``"lattice"`` (a scalable formation, Chapter 3) or
+    #: ``"none"`` (e.g. a path to follow)
+    objective: ClassVar[str] = "none"
     #: extra sensors the brain needs besides the neighbour sensor
     sensors: ClassVar[tuple[str, ...]] = ()
     #: safety stages always run after this brain (before the scenario's own)

@@ -161,6 +161,8 @@ class Simulation:
         ``(n,)`` each starting robot's first claim, instead of its brain's
         :meth:`~swarmshaper.engine.brain.Brain.arrive` (robots deployed with a
         known assignment).
+    lattice
+        A scalable formation (Chapter 3), for the lattice measures.
     meta
         Facts stored with the recording.
     """
@@ -190,6 +192,7 @@ class Simulation:
         role_brains: Mapping[str, Brain] | None = None,
         stage_factory: Callable[[str], SafetyStage] | None = None,
         initial_claims: np.ndarray | None = None,
+        lattice: Any = None,
         meta: dict[str, Any] | None = None,
     ) -> None:
         self.start = np.array(start, dtype=float).reshape(-1, 2)
@@ -198,6 +201,7 @@ class Simulation:
         self.engine = engine or EngineParams()
         self.stop_params = stop or StopParams()
         self.formation = np.empty((0, 2)) if formation is None else np.asarray(formation, float)
+        self.lattice = lattice
         self.dynamics = dynamics or SingleIntegrator()
         self._plant_given = plant
         self.adapter = adapter
@@ -368,14 +372,22 @@ class Simulation:
             ConnectivityMeasure,
             ControlEdgeMeasure,
             ControlMeasure,
+            LatticeMeasure,
             PathMeasure,
+            RecoveryMeasure,
         )
 
-        ms: list[Measure] = [ControlMeasure()]
+        p = self.stop_params
+        connectivity = ConnectivityMeasure()
+        ms: list[Measure] = [ControlMeasure(), connectivity]
+        objective: Measure | None = None
         if self.formation.shape[0] and any(g.brain.claims == "map point" for g in self._groups):
-            p = self.stop_params
-            ms.append(AssignmentMeasure(self.formation, p.tolerance, p.force_threshold))
-        ms += [ConnectivityMeasure(), BodiesMeasure(), ControlEdgeMeasure()]
+            objective = AssignmentMeasure(self.formation, p.tolerance, p.force_threshold)
+        elif self.lattice is not None:
+            objective = LatticeMeasure(self.lattice, p.tolerance, connectivity)
+        if objective is not None:
+            ms += [objective, RecoveryMeasure(objective)]
+        ms += [BodiesMeasure(), ControlEdgeMeasure(p.edge_threshold)]
         self.paths = PathMeasure(self.world)
         ms.append(self.paths)
         for g in self._groups:

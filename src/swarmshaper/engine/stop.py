@@ -31,6 +31,9 @@ class StopParams:
         Largest robot speed (m/s) counted as at rest.
     force_threshold
         Section 2.4's threshold on the mean control force (t_s).
+    edge_threshold
+        Section 3.6's threshold (m) on the average square root of the control
+        edges, ``sqrt(delta^T delta) / sum_i kappa_i`` (t_s of Chapter 3).
     """
 
     rule: str = "converged"
@@ -38,6 +41,7 @@ class StopParams:
     tolerance: float = 0.1
     rest_speed: float = 0.05
     force_threshold: float = 10.0
+    edge_threshold: float = 0.1
 
 
 StopRule = Callable[[Mapping[str, Any], StopParams], bool]
@@ -46,8 +50,9 @@ STOP_RULES: Registry[StopRule] = Registry("stop rule", "stop.rule")
 
 @STOP_RULES.register("converged")
 def _converged_at_rest(m: Mapping[str, Any], p: StopParams) -> bool:
-    """One-to-one, formation error within tolerance and every robot at rest."""
-    a = m.get("assignment")
+    """The formation is reached (one-to-one within tolerance for a map; every
+    link in Upsilon, connected, for a lattice) and every robot is at rest."""
+    a = m.get("assignment") or m.get("lattice")
     return a is not None and a.converged and m["control"].max <= p.rest_speed
 
 
@@ -56,6 +61,13 @@ def _thesis_ch2(m: Mapping[str, Any], p: StopParams) -> bool:
     """Section 2.4: every map point taken and the mean control force below the threshold."""
     a = m.get("assignment")
     return a is not None and a.t_s is not None
+
+
+@STOP_RULES.register("thesis-ch3")
+def _thesis_ch3(m: Mapping[str, Any], p: StopParams) -> bool:
+    """Section 3.6: the average square root of the control edges below the threshold."""
+    e = m.get("control_edges")
+    return e is not None and e.average_edge is not None and e.average_edge < p.edge_threshold
 
 
 @STOP_RULES.register("t-max")

@@ -13,6 +13,11 @@
     minimum separation between robots (centres and bodies) and collisions.
 ``paths``
     the distance each robot travelled.
+``lattice``
+    convergence to a scalable formation (Chapter 3): edges in Upsilon,
+    defects, the best-fitting lattice.
+``recovery``
+    whether, and how fast, the team re-converged after each join or leave.
 
 Measures are omniscient and never steer a run; stop rules read them.
 """
@@ -21,6 +26,7 @@ from swarmshaper.measures.assignment import AssignmentMeasure
 from swarmshaper.measures.bodies import BodiesMeasure
 from swarmshaper.measures.connectivity import ConnectivityMeasure, is_connected
 from swarmshaper.measures.control import ControlEdgeMeasure, ControlMeasure
+from swarmshaper.measures.lattice import LatticeMeasure, RecoveryMeasure
 from swarmshaper.measures.paths import PathMeasure
 
 __all__ = [
@@ -29,6 +35,8 @@ __all__ = [
     "ConnectivityMeasure",
     "ControlEdgeMeasure",
     "ControlMeasure",
+    "LatticeMeasure",
     "PathMeasure",
+    "RecoveryMeasure",
     "is_connected",
 ]

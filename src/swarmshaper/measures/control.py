@@ -33,16 +33,35 @@ class ControlMeasure(Measure):
 
 
 class ControlEdgeMeasure(Measure):
-    """The norm sum of the control-edge errors, where the brain reports it
-    (``edge_norm_sum``: Chapter 4, Figure 4.6; the Chapter 3 stop), else NaN."""
+    """The control-edge errors the brain reports: their norm sum
+    (``edge_norm_sum``: Chapter 4, Figure 4.6), else NaN; and, where the brain
+    reports ``edge_sq_sum`` and ``neighbour_count``, Section 3.6's average
+    square root of the control edges ``sqrt(delta^T delta) / sum_i kappa_i``
+    (``average_edge``, the Chapter 3 stop)."""
 
     name = "control_edges"
 
-    def __init__(self) -> None:
+    def __init__(self, threshold: float = 0.1) -> None:
         self.value = float("nan")
+        self.average_edge: float | None = None
+        self.threshold = float(threshold)
+        self.t_below: float | None = None
 
     def observe(self, frame: Frame) -> None:
-        self.value = float(frame.reports.get("edge_norm_sum", float("nan")))
+        r = frame.reports
+        self.value = float(r.get("edge_norm_sum", float("nan")))
+        if "edge_sq_sum" in r and "neighbour_count" in r:
+            count = float(r["neighbour_count"])
+            self.average_edge = float(np.sqrt(r["edge_sq_sum"]) / count) if count else None
+            below = self.average_edge is not None and self.average_edge < self.threshold
+            if below and self.t_below is None:
+                self.t_below = frame.t  # Section 3.6's t_s
 
     def series(self):
-        return {"edge_norm_sum": self.value}
+        out = {"edge_norm_sum": self.value}
+        if self.average_edge is not None:
+            out["average_edge"] = self.average_edge
+        return out
+
+    def summary(self):
+        return {} if self.average_edge is None else {"t_s_edges": self.t_below}

@@ -54,6 +54,7 @@ class MapPointBrain(Brain):
     """A brain whose claim is a point of the objective map ``context.formation``."""
 
     claims: ClassVar[str | None] = "map point"
+    objective: ClassVar[str] = "map"
 
     def __init__(self, context: BrainContext, options: StrictModel | None = None) -> None:
         super().__init__(context, options)
