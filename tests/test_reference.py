@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
+from swarmshaper.analysis import reference
 from swarmshaper.analysis.reference import (
+    EXACT_MAX_PAIRS,
     Fit,
     Reference,
     best_fit_assignment,
@@ -16,7 +18,12 @@ from swarmshaper.analysis.reference import (
     geometric_median,
 )
 from swarmshaper.errors import InputError
-from swarmshaper.formations import hexagonal_lattice, square_lattice
+from swarmshaper.formations import (
+    hexagonal_lattice,
+    random_connected_points,
+    random_formation,
+    square_lattice,
+)
 
 
 def sum_of_distances(r: np.ndarray, c: np.ndarray) -> float:
@@ -237,3 +244,180 @@ def test_bad_input():
         best_fit_assignment([[0.0, np.nan]], [[0.0, 0.0]])
     with pytest.raises(InputError, match="n_starts"):
         centralised_reference(np.eye(2), np.eye(2), n_starts=0)
+
+
+# ------------------------------------------------------------------ exact and sparse paths
+
+
+def spread_case(n: int, seed: int = 1, extra: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A start spread over a square and a random formation of n + extra points (spacing 10)."""
+    rng = np.random.default_rng(seed)
+    formation = random_formation(n + extra, spacing=10.0, connect_range=20.0, rng=rng)
+    region = np.sqrt(n * np.pi * 400.0 / 12.0)
+    return random_connected_points(n, region=region, connect_range=20.0, rng=rng), formation
+
+
+def near_case(n: int, seed: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """The formation shuffled, shifted and perturbed by 3 m noise."""
+    rng = np.random.default_rng(seed)
+    formation = random_formation(n, spacing=10.0, connect_range=20.0, rng=rng)
+    start = formation[rng.permutation(n)] + np.array([37.0, -12.0])
+    return start + rng.normal(0.0, 3.0, start.shape), formation
+
+
+def assert_same_result(a, b) -> None:
+    np.testing.assert_array_equal(a.assignment, b.assignment)
+    np.testing.assert_allclose(a.translation, b.translation, rtol=1e-12, atol=1e-12)
+
+
+def test_method_attribute_and_threshold():
+    starts = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    formation = starts * 2.0
+    assert centralised_reference(starts, formation).method == "exact"
+    assert best_fit_assignment(starts, formation).method == "exact"
+    assert centralised_reference(starts, formation, method="sparse").method == "sparse-knn-16"
+    assert best_fit_assignment(starts, formation, method="sparse").method == "sparse-knn-16"
+    # auto switches just above the documented threshold
+    n = int(np.sqrt(EXACT_MAX_PAIRS))
+    starts, formation = near_case(n + 1)
+    assert best_fit_assignment(starts[:n], formation[:n]).method == "exact"
+    assert best_fit_assignment(starts, formation).method == "sparse-knn-16"
+    assert best_fit_assignment(starts, formation, method="exact").method == "exact"
+
+
+GOLDEN_NINE = [
+    # seed, assignment, total_length, translation, rms (of the same start + 1 m)
+    (3, [5, 7, 4, 6, 1, 0, 2, 8, 3], 49.6002087643214, [-3.434013823358353, -0.8813251708555546],
+     7.180872418427248),
+    (4, [7, 6, 4, 5, 2, 0, 3, 1, 8], 52.723641558281784, [14.857108309934977, -1.8682872818906808],
+     6.722592645729443),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("seed", "assignment", "total_length", "translation", "rms"), GOLDEN_NINE)
+def test_exact_path_unchanged_for_nine_robots(seed, assignment, total_length, translation, rms):
+    """Golden values from the first version of the module (the Chapter 2 regression uses it)."""
+    starts = random_connected_points(
+        9, region=40.0, connect_range=20.0, rng=np.random.default_rng(seed)
+    )
+    formation = hexagonal_lattice(9, 10.0)
+    for method in ("auto", "exact"):
+        ref = centralised_reference(starts, formation, method=method)
+        assert ref.assignment.tolist() == assignment
+        assert ref.total_length == pytest.approx(total_length, rel=1e-12)
+        np.testing.assert_allclose(ref.translation, translation, rtol=1e-12)
+        fit = best_fit_assignment(starts + 1.0, formation, method=method)
+        assert fit.assignment.tolist() == assignment
+        assert fit.rms == pytest.approx(rms, rel=1e-12)
+
+
+def test_exact_path_unchanged_rectangular():
+    rng = np.random.default_rng(7)
+    starts, formation = rng.normal(size=(6, 2)) * 4, rng.normal(size=(8, 2)) * 4
+    ref = centralised_reference(starts, formation)
+    assert ref.assignment.tolist() == [5, 2, 3, 1, 4, 6]
+    assert ref.total_length == pytest.approx(14.52434902253744, rel=1e-12)
+    fit = best_fit_assignment(starts, formation)
+    assert fit.assignment.tolist() == [5, 2, 3, 1, 4, 6]
+    assert fit.rms == pytest.approx(2.6815123657427327, rel=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_forced_sparse_equals_exact_when_candidates_cover_everything(seed):
+    # m <= 16 = k: every robot's candidates are all points, so each round is exact
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 12))
+    m = int(rng.integers(n, 17))
+    starts, formation = rng.normal(size=(n, 2)) * 5, rng.normal(size=(m, 2)) * 5 + 3.0
+    exact = centralised_reference(starts, formation, method="exact")
+    sparse = centralised_reference(starts, formation, method="sparse", n_starts=8)
+    assert sparse.method == "sparse-knn-16"
+    assert_same_result(sparse, exact)
+    assert sparse.total_length == pytest.approx(exact.total_length, rel=1e-12)
+    fe = best_fit_assignment(starts, formation, method="exact")
+    fs = best_fit_assignment(starts, formation, method="sparse", n_starts=8)
+    assert_same_result(fs, fe)
+    assert fs.rms == pytest.approx(fe.rms, rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("case", ["spread", "near"])
+def test_sparse_close_to_exact_at_moderate_size(case):
+    # measured gaps at n = 300: 8e-6 (spread) and 0 (near); allow 1e-3
+    starts, formation = spread_case(300) if case == "spread" else near_case(300)
+    exact = centralised_reference(starts, formation, method="exact")
+    sparse = centralised_reference(starts, formation, method="sparse")
+    check_reference(sparse, starts, formation)
+    assert exact.total_length <= sparse.total_length <= exact.total_length * (1 + 1e-3)
+    fe = best_fit_assignment(starts, formation, method="exact")
+    fs = best_fit_assignment(starts, formation, method="sparse")
+    assert len(set(fs.assignment.tolist())) == len(starts)
+    assert fe.rms * (1 - 1e-12) <= fs.rms <= fe.rms * (1 + 1e-3)
+
+
+def test_sparse_with_more_points_than_robots():
+    starts, formation = spread_case(270, seed=2, extra=30)
+    exact = centralised_reference(starts, formation, method="exact")
+    sparse = centralised_reference(starts, formation, method="sparse")
+    check_reference(sparse, starts, formation)
+    assert sparse.total_length <= exact.total_length * (1 + 1e-3)
+    fe = best_fit_assignment(starts, formation, method="exact")
+    fs = best_fit_assignment(starts, formation, method="sparse")
+    assert fs.rms <= fe.rms * (1 + 1e-3)
+
+
+@pytest.mark.parametrize("extra", [0, 25])
+def test_sparse_augmenting_path_finish(monkeypatch, extra):
+    # above 2000 points the auction is finished by Dijkstra augmenting paths; exercise that
+    # finish at a size where the exact method runs
+    monkeypatch.setattr(reference, "_LAPJVSP_MAX", 0)
+    starts, formation = spread_case(250, seed=3, extra=extra)
+    exact = centralised_reference(starts, formation, method="exact")
+    sparse = centralised_reference(starts, formation, method="sparse")
+    check_reference(sparse, starts, formation)
+    assert sparse.total_length <= exact.total_length * (1 + 1e-3)
+    fe = best_fit_assignment(starts, formation, method="exact")
+    fs = best_fit_assignment(starts, formation, method="sparse")
+    assert len(set(fs.assignment.tolist())) == len(starts)
+    assert fs.rms <= fe.rms * (1 + 1e-3)
+
+
+def test_sparse_is_deterministic():
+    starts, formation = spread_case(400, seed=4)
+    a = centralised_reference(starts, formation, method="sparse")
+    b = centralised_reference(starts, formation, method="sparse", rng=np.random.default_rng(5))
+    np.testing.assert_array_equal(a.assignment, b.assignment)
+    np.testing.assert_array_equal(a.translation, b.translation)
+    assert a.total_length == b.total_length
+    fa = best_fit_assignment(starts, formation, method="sparse")
+    fb = best_fit_assignment(starts, formation, method="sparse")
+    np.testing.assert_array_equal(fa.assignment, fb.assignment)
+    assert fa.rms == fb.rms
+
+
+def test_sparse_degenerate_inputs_give_finite_results():
+    formation = hexagonal_lattice(60, 2.0)
+    perm = np.random.default_rng(0).permutation(60)
+    on = formation[perm] + np.array([5.0, 5.0])  # zero costs everywhere on the optimum
+    ref = centralised_reference(on, formation, method="sparse")
+    assert ref.total_length == pytest.approx(0.0, abs=1e-9)
+    np.testing.assert_array_equal(ref.assignment, perm)
+    fit = best_fit_assignment(on, formation, method="sparse")
+    assert fit.rms == pytest.approx(0.0, abs=1e-9)
+    # coincident robots and a formation with repeated points
+    same = np.zeros((30, 2))
+    doubled = np.concatenate([hexagonal_lattice(20, 1.0)] * 2)
+    for starts, pts in ((same, doubled), (doubled[:30] * 3.0, doubled)):
+        ref = centralised_reference(starts, pts, method="sparse")
+        check_reference(ref, starts, pts)
+        assert np.isfinite(ref.total_length) and np.isfinite(ref.translation).all()
+        fit = best_fit_assignment(starts, pts, method="sparse")
+        assert np.isfinite(fit.rms) and len(set(fit.assignment.tolist())) == 30
+
+
+def test_bad_method():
+    with pytest.raises(InputError, match="method: expected 'auto', 'exact' or 'sparse'"):
+        centralised_reference(np.eye(2), np.eye(2), method="dense")
+    with pytest.raises(InputError, match="method"):
+        best_fit_assignment(np.eye(2), np.eye(2), method=None)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="not finite"):
+        centralised_reference([[0.0, np.inf]], [[0.0, 0.0]], method="sparse")

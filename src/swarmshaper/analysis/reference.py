@@ -51,7 +51,8 @@ everything would do.
 
     Cost: each round solves one ``n x m`` assignment problem (cubic time);
     about ten rounds per start are typical.  For ``n = m = 9`` a call takes
-    milliseconds, for ``n = m = 1000`` some 15 s with the default 8 starts.
+    milliseconds, for ``n = m = 1000`` some 15 s with the default 8 starts,
+    which is why large problems take the sparse path below.
 
 :func:`best_fit_assignment` -- the "shape error" of a configuration
     Minimise ``sum_i |p_i - f_{a(i)} - c|^2`` over assignments and
@@ -62,6 +63,77 @@ everything would do.
     assignment, so a single assignment at the centroid alignment is the exact
     global optimum; when ``n < m`` the method is local as above.  The RMS
     residual is ``sqrt(cost / n)``.
+
+Exact and sparse paths (``method=``)
+    ``"exact"`` is the method above: dense cost matrices and
+    :func:`~scipy.optimize.linear_sum_assignment`, bit for bit the results of
+    the first version of this module.  ``"sparse"`` keeps the alternation and
+    the translation steps but replaces each dense assignment by an
+    assignment restricted to a few candidate points per robot, so that a
+    round costs about ``n log n`` instead of ``n m`` to ``n^3``.
+    ``"auto"`` (the default) is exact while ``n * m <= EXACT_MAX_PAIRS``
+    (160,000, e.g. 400 x 400; measured on 2 cores: up to about 1.6 s for a
+    start spread over a square, 0.4 s for a start near the formation,
+    rising to 6 s at 600 x 600) and sparse above.
+
+    *Candidates.*  Robot ``i`` may take its ``k = 16`` nearest formation
+    points after the translation (a :class:`~scipy.spatial.cKDTree` query at
+    ``s_i - c``) and the 32 formation points nearest to its current target.
+    The second set matters when the start and the formation differ in shape:
+    the optimal transport then sends robots far past their nearest points,
+    so that nearest-point candidates alone have no full matching at all
+    (measured: none for ``k <= 32`` at ``n = 300``).  Since the current
+    assignment is among the candidates, every round has a full matching and
+    cannot be worse than the previous assignment at the new translation.
+
+    *First round.*  There is no current target yet, so it is predicted from
+    a coarser problem: a quarter of the robots and of the points (a seeded
+    random subsample), solved recursively the same way down to at most 300
+    robots; each robot's predicted target is the target of the nearest
+    subsampled robot, shifted by the robot's offset from it.  Its candidates
+    are the 32 points nearest that prediction, plus one point from a rank
+    matching of predictions and points along a Hilbert curve, which alone
+    guarantees that a full matching exists.  The coarse prices (below),
+    interpolated by inverse distance, start the fine level, and each level
+    is refined once with candidates around its own solution.
+
+    *Assignment on the candidates.*  A forward auction (Bertsekas, "The
+    auction algorithm for assignment and other network flow problems",
+    Interfaces 20(4), 1990; Jacobi bidding, epsilon-scaling down to
+    ``2e-5`` of the candidate cost range, vectorised over all bidders),
+    warm-started from the previous round's prices and assignment, assigns
+    all but the last 1 % of the robots; those rows are the slow part of an
+    auction (long bidding wars one step per round).  They are finished by
+    shortest augmenting paths on the reduced costs (Jonker-Volgenant's
+    primal-dual step) computed with :func:`scipy.sparse.csgraph.dijkstra`.
+    For ``m <= 2000`` the finish is instead the exact sparse solver
+    :func:`scipy.sparse.csgraph.min_weight_full_bipartite_matching` (LAPJVsp)
+    on the whole candidate graph, warm-started by the auction prices when
+    ``n == m``, so that every round is an exact assignment on its candidates.
+    LAPJVsp is not used above that size because its augmentation scans all
+    ``m`` columns at every Dijkstra step: measured at ``n = m = 10,000`` a
+    single call took 15 to 150 s even for starts within a few metres of
+    the formation, and minutes for spread-out starts at ``n = 1000``
+    without prices.  Zero weights are shifted by a small positive constant
+    before they enter a sparse matrix, since sparse formats may drop
+    explicit zeros.
+
+    *Restarts.*  With ``n_starts=None`` (default) and ``n == m`` the sparse
+    :func:`centralised_reference` uses the two deterministic starts only
+    (centroid and median alignment): at ``n = m = 600`` the eight exact
+    starts already end within ``1e-5`` of each other, below the sparse
+    path's own gap, and each start costs a full sequence of rounds.  With
+    fewer robots than points the restarts decide which points stay unused
+    (measured at ``n = 250, m = 275``: the best two of the eight exact starts
+    end ``5e-3`` above the best one), so the default stays 8 there, as it
+    does for :func:`best_fit_assignment` (one start when ``n == m``).
+
+    Measured gap of the sparse path to the exact one (random formations,
+    spacing 10 m; ``benchmarks/bench_reference.py``): total length within
+    about ``1e-4`` relative for spread-out starts at ``n = 1000`` to
+    ``2000`` and exact or within ``1e-5`` for starts near the formation;
+    shape error (rms) within ``1e-5``.  The result carries ``method``:
+    ``"exact"`` or ``"sparse-knn-16"``.
 """
 
 from __future__ import annotations
@@ -72,17 +144,37 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import linear_sum_assignment
+from scipy.sparse import csr_array
+from scipy.sparse.csgraph import dijkstra, min_weight_full_bipartite_matching
+from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
 
 from swarmshaper.errors import InputError
 
 __all__ = [
+    "EXACT_MAX_PAIRS",
     "Fit",
     "Reference",
     "best_fit_assignment",
     "centralised_reference",
     "geometric_median",
 ]
+
+#: ``method="auto"`` is exact while ``n * m`` is at most this (see the module docstring).
+EXACT_MAX_PAIRS = 160_000
+
+_METHODS = ("auto", "exact", "sparse")
+_K = 16  # nearest formation points of each robot after the translation
+_KF = 32  # formation points nearest to the current (or predicted) target
+_SPARSE_NAME = f"sparse-knn-{_K}"
+_SPARSE_STARTS = 2  # default restarts on the sparse path: centroid and median alignment
+_EPS_FINAL = 2e-5  # final auction epsilon, relative to the candidate cost range
+_EPS_WARM = 1e-3  # smallest starting epsilon of a warm-started auction, relative
+_THETA = 8.0  # epsilon reduction per auction phase
+_AUCTION_LEFT = 0.01  # fraction of rows the auction leaves to the exact finish
+_LAPJVSP_MAX = 2000  # finish by LAPJVsp up to this many formation points
+_COARSE_RATIO = 4  # subsampling factor of the first-round prediction
+_COARSE_BASE = 300  # robots at the bottom of that recursion
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -105,12 +197,15 @@ class Reference:
         Shape (n,): straight-line travel of each robot.
     total_length
         ``lengths.sum()``.
+    method
+        ``"exact"`` (dense assignments) or ``"sparse-knn-16"``; see the module docstring.
     """
 
     assignment: np.ndarray
     translation: np.ndarray
     lengths: np.ndarray
     total_length: float
+    method: str = "exact"
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,11 +220,14 @@ class Fit:
         Shape (2,): ``points[i] ~ formation[assignment[i]] + translation``.
     rms
         Root mean square residual distance.
+    method
+        ``"exact"`` (dense assignments) or ``"sparse-knn-16"``; see the module docstring.
     """
 
     assignment: np.ndarray
     translation: np.ndarray
     rms: float
+    method: str = "exact"
 
 
 def _points(x: ArrayLike, field: str) -> np.ndarray:
@@ -148,8 +246,9 @@ def _points(x: ArrayLike, field: str) -> np.ndarray:
 
 
 def _check_pair(
-    starts: ArrayLike, formation: ArrayLike, field: str, n_starts: int
-) -> tuple[np.ndarray, np.ndarray]:
+    starts: ArrayLike, formation: ArrayLike, field: str, n_starts: int | None, method: str
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Validated ``(starts, formation, sparse)``; ``sparse`` says which path to take."""
     s = _points(starts, field)
     f = _points(formation, "formation.points")
     if len(f) < len(s):
@@ -157,9 +256,14 @@ def _check_pair(
             "formation.points",
             f"formation has {len(f)} points but the team has {len(s)} robots",
         )
-    if isinstance(n_starts, bool) or not isinstance(n_starts, int | np.integer) or n_starts < 1:
+    if n_starts is not None and (
+        isinstance(n_starts, bool) or not isinstance(n_starts, int | np.integer) or n_starts < 1
+    ):
         raise InputError("n_starts", f"must be an integer >= 1, got {n_starts!r}")
-    return s, f
+    if not isinstance(method, str) or method not in _METHODS:
+        raise InputError("method", f"expected 'auto', 'exact' or 'sparse', got {method!r}")
+    sparse = method == "sparse" or (method == "auto" and len(s) * len(f) > EXACT_MAX_PAIRS)
+    return s, f, sparse
 
 
 def _is_median_at(x: np.ndarray, y: np.ndarray, eps: float) -> bool:
@@ -293,14 +397,457 @@ def _alternate(
     return best_a, best_c, best_cost
 
 
+# ------------------------------------------------------------------ sparse path
+
+
+def _neighbours(tree: cKDTree, f: np.ndarray) -> np.ndarray:
+    """The ``min(_KF, m)`` formation points nearest to each formation point, shape (m, k)."""
+    k = min(_KF, len(f))
+    return tree.query(f, k=k)[1].reshape(len(f), k)
+
+
+def _around(nb: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Candidate columns around the current targets: their neighbours and the targets themselves."""
+    return np.concatenate([nb[a], a[:, None]], axis=1)
+
+
+def _edge_costs(sc: np.ndarray, f: np.ndarray, cand: np.ndarray, squared: bool) -> np.ndarray:
+    """``|sc[i] - f[cand[i, t]]|`` (squared if asked), the shape of ``cand``."""
+    diff = sc[:, None, :] - f[cand]
+    d2 = np.einsum("ijk,ijk->ij", diff, diff)
+    return d2 if squared else np.sqrt(d2)
+
+
+def _dedupe(cand: np.ndarray, cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sort each row's candidates by column and give repeats an infinite cost (no edge)."""
+    order = np.argsort(cand, axis=1, kind="stable")
+    cand = np.take_along_axis(cand, order, axis=1)
+    cost = np.take_along_axis(cost, order, axis=1)
+    cost[:, 1:][cand[:, 1:] == cand[:, :-1]] = np.inf
+    return cand, cost
+
+
+def _hilbert_key(x: np.ndarray, bits: int = 16) -> np.ndarray:
+    """Position of each point of ``x`` (k, 2) along a Hilbert curve over its bounding square.
+
+    The usual bitwise conversion (Wikipedia, "Hilbert curve", ``xy2d``), vectorised.
+    """
+    side = 1 << bits
+    lo = x.min(axis=0)
+    span = float((x.max(axis=0) - lo).max())
+    q = ((x - lo) / (span if span > 0 else 1.0) * (side - 1)).astype(np.int64)
+    xi, yi = q[:, 0], q[:, 1]
+    d = np.zeros(len(x), dtype=np.int64)
+    step = side >> 1
+    while step > 0:
+        rx = (xi & step) > 0
+        ry = (yi & step) > 0
+        d += step * step * ((3 * rx.astype(np.int64)) ^ ry.astype(np.int64))
+        flip = ~ry & rx
+        xi = np.where(flip, side - 1 - xi, xi)
+        yi = np.where(flip, side - 1 - yi, yi)
+        xi, yi = np.where(ry, xi, yi), np.where(ry, yi, xi)
+        step >>= 1
+    return d
+
+
+def _rank_match(pred: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """An injective column per row: equal ranks along a common Hilbert curve.
+
+    Only there to guarantee that the candidate graph has a full matching; the
+    curve keeps these fallback pairs local, so the auction seldom needs them.
+    """
+    n, m = len(pred), len(f)
+    key = _hilbert_key(np.concatenate([pred, f]))
+    rows = np.argsort(key[:n], kind="stable")
+    cols = np.argsort(key[n:], kind="stable")
+    out = np.empty(n, dtype=np.intp)
+    out[rows] = cols[(np.arange(n) * m) // n]  # n of the m points, evenly along the curve
+    return out
+
+
+def _auction(
+    cand: np.ndarray,
+    cost: np.ndarray,
+    m: int,
+    p: np.ndarray,
+    a: np.ndarray,
+    eps: float,
+    eps_final: float,
+    *,
+    left: int,
+    big: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Forward auction with epsilon-scaling on candidate lists (Bertsekas 1990).
+
+    Minimises ``sum_i cost[i, t_i]`` with ``a_i = cand[i, t_i]`` injective.
+    Rows are robots; ``m - N`` implicit dummy rows of cost 0 for every
+    column take the points nobody uses.  All free rows bid at once (Jacobi)
+    for their best column at ``price + (second best - best) + eps``; the
+    highest bid wins.  Each phase first frees the rows that violate
+    eps-complementary slackness, then bids until at most ``left`` rows are
+    free; then ``eps`` shrinks by ``_THETA`` down to ``eps_final``.
+
+    Parameters
+    ----------
+    cand, cost
+        Shape (N, W): candidate columns of each row and their costs
+        (``inf`` marks a padding slot).
+    m
+        Number of columns, ``>= N``.
+    p, a
+        Warm start: prices (m,) and assignment (N,), ``-1`` = free.
+    eps, eps_final
+        First and last epsilon.
+    left
+        Rows left free for the caller's finishing step.
+    big
+        Stands in for a missing second-best value.
+
+    Returns
+    -------
+    tuple
+        ``(a, p, dummy)``; ``a`` may still hold up to ``left`` free rows
+        (more if the round cap was hit); ``dummy`` (m,) marks the columns
+        held by dummy rows, all of them when the auction stops.
+    """
+    n_rows = len(cand)
+    n_dummy = m - n_rows
+    p = p - p.min()  # only differences matter; keeps the prices small
+    a = a.copy()
+    owner = np.full(m, -1, dtype=np.intp)
+    held = np.flatnonzero(a >= 0)
+    owner[a[held]] = held
+    dummy = np.zeros(m, dtype=bool)  # columns held by a dummy row
+    rounds, max_rounds = 0, 20_000 + 2 * n_rows  # a safety net: the finish copes with any rest
+    eps = max(eps, eps_final)
+    while True:
+        val = cost + p[cand]
+        best = val.min(axis=1)
+        held = np.flatnonzero(a >= 0)
+        mine = np.where(cand[held] == a[held, None], val[held], np.inf).min(axis=1)
+        bad = held[mine > best[held] + eps]
+        owner[a[bad]] = -1
+        a[bad] = -1
+        if n_dummy:
+            dummy &= p <= p.min() + eps
+        free_dummies = n_dummy - int(dummy.sum())
+        while rounds < max_rounds:
+            free = np.flatnonzero(a < 0)
+            if len(free) <= left and free_dummies == 0:
+                break
+            rounds += 1
+            if len(free):
+                vals = cost[free] + p[cand[free]]
+                r = np.arange(len(free))
+                j = np.argmin(vals, axis=1)
+                v1 = vals[r, j]
+                vals[r, j] = np.inf
+                v2 = vals.min(axis=1)
+                v2 = np.where(np.isfinite(v2), v2, v1 + big)
+                col = cand[free, j]
+                bid = p[col] + (v2 - v1) + eps
+                order = np.lexsort(
+                    (-bid, col)
+                )  # highest bid per column first, ties to the lower row
+                col_sorted = col[order]
+                win = order[np.r_[True, col_sorted[1:] != col_sorted[:-1]]]
+                wcol, wrow = col[win], free[win]
+                lost = owner[wcol]
+                a[lost[lost >= 0]] = -1
+                free_dummies += int(dummy[wcol].sum())
+                dummy[wcol] = False
+                owner[wcol] = wrow
+                a[wrow] = wcol
+                p[wcol] = bid[win]
+            if free_dummies:
+                # identical dummies: the k cheapest open columns, each at the (k+1)-th price + eps
+                open_cols = np.flatnonzero(~dummy)
+                part = np.argpartition(p[open_cols], free_dummies)
+                take = open_cols[part[:free_dummies]]
+                price = p[open_cols[part[free_dummies]]] + eps
+                lost = owner[take]
+                a[lost[lost >= 0]] = -1
+                owner[take] = -1
+                dummy[take] = True
+                p[take] = price
+                free_dummies = 0
+        if eps <= eps_final or rounds >= max_rounds:
+            return a, p, dummy
+        eps = max(eps / _THETA, eps_final)
+
+
+def _augment(
+    cand: np.ndarray,
+    cost: np.ndarray,
+    m: int,
+    p: np.ndarray,
+    a: np.ndarray,
+    dummy: np.ndarray,
+    scale: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Assign the free rows by shortest augmenting paths on the reduced costs.
+
+    The primal-dual step of the Hungarian / Jonker-Volgenant methods: with
+    reduced costs ``cost + p - u`` (``u`` making matched edges tight),
+    Dijkstra (:func:`scipy.sparse.csgraph.dijkstra`, from all free rows at
+    once) finds shortest alternating paths to unheld columns; prices rise by
+    the usual ``max(0, d* - d)`` and vertex-disjoint paths, nearest first,
+    are augmented together.  Dummy rows (``dummy`` marks their columns) are
+    pooled into one node that may leave its column for any other at the
+    price difference, so that the set of unused points can move as well.
+    The auction leaves reduced costs only eps-feasible, so the few slightly
+    negative ones are clamped to 0: the result is optimal up to that eps.
+    """
+    n_rows, width = cand.shape
+    a, p, dummy = a.copy(), p.copy(), dummy.copy()
+    ok = np.isfinite(cost)
+    er = np.repeat(np.arange(n_rows), width)[ok.ravel()]
+    ec, ew = cand[ok], cost[ok]
+    pool = n_rows + m  # the dummy rows, as one node
+    n_nodes = pool + 1
+    # nodes: rows 0..N-1 with their candidate arcs, columns with one arc (to the row holding
+    # them, or to the pool), then the pool with an arc to every column
+    indptr = np.concatenate(
+        [np.searchsorted(er, np.arange(n_rows)), len(er) + np.arange(m + 1), [len(er) + 2 * m]]
+    )
+    owner = np.full(m, -1, dtype=np.intp)
+    held = np.flatnonzero(a >= 0)
+    owner[a[held]] = held
+    tiny = scale * 1e-12  # positive arc weights: sparse formats may drop explicit zeros
+    limit = scale * 1e-3
+    cols = np.arange(m)
+    while True:
+        free = np.flatnonzero(a < 0)
+        if len(free) == 0:
+            return a, p
+        val = ew + p[ec]
+        u = np.minimum.reduceat(val, indptr[:n_rows])
+        matched = ec == a[er]
+        u[er[matched]] = val[matched]
+        w = np.maximum(val - u[er], 0.0) + tiny
+        heads = np.where(owner >= 0, owner, np.where(dummy, pool, cols + n_rows))
+        data = np.concatenate([w, np.full(m, tiny), p - p.min() + tiny])
+        graph = csr_array(
+            (data, np.concatenate([ec + n_rows, heads, cols + n_rows]), indptr),
+            shape=(n_nodes, n_nodes),
+        )
+        dist, pred, _ = dijkstra(
+            graph, indices=free, return_predecessors=True, min_only=True, limit=limit
+        )
+        dc = dist[n_rows:pool]
+        ends = np.flatnonzero((owner < 0) & ~dummy & np.isfinite(dc))
+        if len(ends) == 0:
+            if not math.isfinite(limit):  # pragma: no cover - the candidates hold a full matching
+                raise RuntimeError("no augmenting path in the candidate graph")
+            limit = limit * 4 if limit < 10 * scale else math.inf
+            continue
+        ends = ends[np.argsort(dc[ends], kind="stable")]
+        used = np.zeros(n_nodes, dtype=bool)
+        paths: list[list[int]] = []
+        dstar = 0.0
+        for j in ends:
+            path = [int(j) + n_rows]  # alternating column, row, column, ... back to a free row
+            seen = {path[0]}
+            valid = True
+            while valid:
+                r = int(pred[path[-1]])
+                # a node met twice (or no predecessor) is no augmenting path: skip it
+                valid = r >= 0 and not used[r] and r not in seen
+                if not valid:
+                    break
+                path.append(r)
+                seen.add(r)
+                if r == pool:
+                    nxt = int(pred[pool])  # the column the dummy leaves
+                else:
+                    if a[r] < 0:
+                        break  # a free row: the start of this path
+                    nxt = int(a[r]) + n_rows
+                valid = nxt >= 0 and not used[nxt] and nxt not in seen
+                path.append(nxt)
+                seen.add(nxt)
+            if not valid:
+                continue  # shares a node with a path taken in this pass
+            used[path] = True
+            paths.append(path)
+            dstar = max(dstar, float(dc[j]))
+            if len(paths) == len(free):
+                break
+        if not paths:
+            # no usable path in the shortest-path forest (it can only happen through the
+            # pooled dummy node): finish exactly on the candidate graph instead
+            return _lapjvsp(cand, cost, m, p, scale), p
+        reached = dc < dstar
+        p[reached] += dstar - dc[reached]
+        for path in paths:
+            for t in range(0, len(path) - 1, 2):
+                col, r = path[t] - n_rows, path[t + 1]
+                if r == pool:  # the dummy moves here from the next column of the path
+                    dummy[col] = True
+                    dummy[path[t + 2] - n_rows] = False
+                else:
+                    a[r] = col
+                    owner[col] = r
+
+
+def _lapjvsp(cand: np.ndarray, cost: np.ndarray, m: int, p: np.ndarray, scale: float) -> np.ndarray:
+    """Exact assignment on the candidate graph by LAPJVsp, warm-started by prices when square."""
+    n_rows, width = cand.shape
+    ok = np.isfinite(cost)
+    if n_rows == m:
+        # prices shift the objective by a constant only when every column is used; one spare
+        # column makes LAPJVsp skip its square-case start, which stalled for minutes here
+        val, shape = cost + p[cand], (n_rows, m + 1)
+    else:
+        val, shape = cost, (n_rows, m)
+    val = val - np.where(ok, val, np.inf).min(axis=1, keepdims=True)
+    rows = np.repeat(np.arange(n_rows), width)[ok.ravel()]
+    graph = csr_array((val[ok] + scale * 1e-9, (rows, cand[ok])), shape=shape)
+    return min_weight_full_bipartite_matching(graph)[1].astype(np.intp)
+
+
+def _assign(
+    sc: np.ndarray,
+    f: np.ndarray,
+    tree: cKDTree,
+    extra: np.ndarray,
+    p: np.ndarray,
+    a: np.ndarray,
+    eps: float | None,
+    squared: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One assignment of the robots at ``sc = s - c`` on their candidate columns.
+
+    Candidates are the ``_K`` nearest formation points of each robot plus
+    ``extra`` (N, w); ``p``, ``a`` and ``eps`` warm-start the auction
+    (``eps=None``: cold).  Returns the assignment and the prices.
+    """
+    n, m = len(sc), len(f)
+    k = min(_K, m)
+    near = tree.query(sc, k=k)[1].reshape(n, k)
+    cand = np.concatenate([near, extra], axis=1)
+    cand, cost = _dedupe(cand, _edge_costs(sc, f, cand, squared))
+    finite = cost[np.isfinite(cost)]
+    lo, hi = float(finite.min()), float(finite.max())
+    scale = hi - lo if hi > lo else max(hi, 1.0)
+    eps_final = scale * _EPS_FINAL
+    eps = scale / 4 if eps is None else min(max(eps, scale * _EPS_WARM), scale / 4)
+    left = max(10, int(_AUCTION_LEFT * n))
+    a, p, dummy = _auction(cand, cost, m, p, a, eps, eps_final, left=left, big=2 * scale)
+    if m <= _LAPJVSP_MAX:
+        return _lapjvsp(cand, cost, m, p, scale), p
+    return _augment(cand, cost, m, p, a, dummy, scale)
+
+
+def _first_assignment(
+    s: np.ndarray,
+    f: np.ndarray,
+    c: np.ndarray,
+    tree: cKDTree,
+    nb: np.ndarray,
+    squared: bool,
+    depth: int = 0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Round-one assignment at translation ``c``, predicted from a coarser problem.
+
+    See "First round" in the module docstring.  The subsamples are drawn
+    from ``default_rng(depth)`` so that the result depends on the input only.
+    """
+    n, m = len(s), len(f)
+    sc = s - c
+    if n <= _COARSE_BASE:
+        # small enough for the dense exact assignment; its prices start at zero
+        _, a = linear_sum_assignment(cdist(sc, f, metric="sqeuclidean" if squared else "euclidean"))
+        return a.astype(np.intp), np.zeros(m)
+    rng = np.random.default_rng(depth)
+    n_sub = -(-n // _COARSE_RATIO)
+    m_sub = min(m, n_sub - (-(m - n) // _COARSE_RATIO))
+    ps = np.sort(rng.choice(n, n_sub, replace=False))
+    fs = f[np.sort(rng.choice(m, m_sub, replace=False))]
+    tree_s = cKDTree(fs)
+    a_s, p_s = _first_assignment(s[ps], fs, c, tree_s, _neighbours(tree_s, fs), squared, depth + 1)
+    # prices: inverse-distance weights of the 4 nearest subsampled points
+    kq = min(4, m_sub)
+    dq, jq = tree_s.query(f, k=kq)
+    dq, jq = dq.reshape(m, kq), jq.reshape(m, kq)
+    floor = 1e-9 * max(float(np.ptp(f, axis=0).max()), 1e-300)
+    wq = 1.0 / np.maximum(dq, floor)
+    p0 = (wq * p_s[jq]).sum(axis=1) / wq.sum(axis=1)
+    # predicted target: that of the nearest subsampled robot, moved by the offset to it
+    near = cKDTree(s[ps]).query(s)[1]
+    pred = fs[a_s[near]] + (s - s[ps][near])
+    kf = min(_KF, m)
+    extra = np.concatenate(
+        [tree.query(pred, k=kf)[1].reshape(n, kf), _rank_match(pred, f)[:, None]], axis=1
+    )
+    a, p = _assign(sc, f, tree, extra, p0, np.full(n, -1, dtype=np.intp), None, squared)
+    return _assign(sc, f, tree, _around(nb, a), p, a, 0.0, squared)
+
+
+def _alternate_sparse(
+    s: np.ndarray,
+    f: np.ndarray,
+    offsets: list[np.ndarray],
+    *,
+    squared: bool,
+    max_iter: int,
+    tol: float,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """:func:`_alternate` with the sparse assignments of the module docstring."""
+    tree = cKDTree(f)
+    nb = _neighbours(tree, f)
+    seen: set[bytes] = set()
+    best_a: np.ndarray | None = None
+    best_c = offsets[0]
+    best_cost = math.inf
+    for c0 in offsets:
+        c = np.asarray(c0, dtype=np.float64)
+        prev = math.inf
+        a: np.ndarray | None = None
+        p = np.zeros(len(f))
+        c_used = c
+        for _ in range(max_iter):
+            if a is None:
+                a, p = _first_assignment(s, f, c, tree, nb, squared)
+            else:
+                # the warm auction's first epsilon covers how far the matched costs moved
+                moved = _edge_costs(s - c, f, a[:, None], squared) - _edge_costs(
+                    s - c_used, f, a[:, None], squared
+                )
+                a, p = _assign(
+                    s - c, f, tree, _around(nb, a), p, a, 2 * float(np.abs(moved).max()), squared
+                )
+            c_used = c
+            key = a.tobytes()
+            if key in seen:
+                break  # this assignment was already followed to its end
+            seen.add(key)
+            resid = s - f[a]
+            if squared:
+                c = resid.mean(axis=0)
+                cost = float(((resid - c) ** 2).sum())
+            else:
+                c = geometric_median(resid, init=c)
+                cost = float(np.sqrt(((resid - c) ** 2).sum(axis=1)).sum())
+            if cost < best_cost:
+                best_a, best_c, best_cost = a, c, cost
+            if cost == 0.0 or (math.isfinite(prev) and prev - cost <= tol * prev):
+                break
+            prev = cost
+    assert best_a is not None
+    return best_a, best_c, best_cost
+
+
 def centralised_reference(
     starts: ArrayLike,
     formation: ArrayLike,
     *,
     rng: np.random.Generator | None = None,
-    n_starts: int = 8,
+    n_starts: int | None = None,
     max_iter: int = 200,
     tol: float = 1e-10,
+    method: str = "auto",
 ) -> Reference:
     """Assignment and translation of least total straight-line travel.
 
@@ -317,26 +864,34 @@ def centralised_reference(
     rng
         Draws the random restarts; default ``np.random.default_rng(0)``.
     n_starts
-        Number of starting translations, >= 1.
+        Number of starting translations, >= 1; default 8, or 2 on the sparse
+        path when ``n == m``.
     max_iter
         Maximum alternation rounds per start.
     tol
         Stop a start when the cost decreases by at most ``tol`` relative.
+    method
+        ``"exact"``, ``"sparse"`` or ``"auto"`` (exact while
+        ``n * m <= EXACT_MAX_PAIRS``).
 
     Returns
     -------
     Reference
     """
-    s, f = _check_pair(starts, formation, "starts", n_starts)
+    s, f, sparse = _check_pair(starts, formation, "starts", n_starts, method)
     rng = np.random.default_rng(0) if rng is None else rng
+    if n_starts is None:
+        n_starts = _SPARSE_STARTS if sparse and len(s) == len(f) else 8
     offsets = _initial_offsets(s, f, n_starts, rng)
-    a, c, _ = _alternate(s, f, offsets, squared=False, max_iter=max_iter, tol=tol)
+    alternate = _alternate_sparse if sparse else _alternate
+    a, c, _ = alternate(s, f, offsets, squared=False, max_iter=max_iter, tol=tol)
     lengths = np.sqrt(((f[a] + c - s) ** 2).sum(axis=1))
     return Reference(
         assignment=_frozen(a.astype(np.intp)),
         translation=_frozen(c),
         lengths=_frozen(lengths),
         total_length=float(lengths.sum()),
+        method=_SPARSE_NAME if sparse else "exact",
     )
 
 
@@ -344,16 +899,17 @@ def best_fit_assignment(
     points: ArrayLike,
     formation: ArrayLike,
     *,
-    n_starts: int = 8,
+    n_starts: int | None = None,
     rng: np.random.Generator | None = None,
     max_iter: int = 200,
     tol: float = 1e-12,
+    method: str = "auto",
 ) -> Fit:
     """Least-squares match of a configuration to a formation, up to translation.
 
     Minimises ``sum_i |points[i] - formation[a(i)] - c|^2`` over injective
-    ``a`` and translations ``c``; exact when ``n == m``, a local method with
-    restarts when ``n < m`` (see the module docstring).
+    ``a`` and translations ``c``; exact when ``n == m`` (on the exact path),
+    a local method with restarts when ``n < m`` (see the module docstring).
 
     Parameters
     ----------
@@ -362,26 +918,34 @@ def best_fit_assignment(
     formation
         Formation points, shape (m, 2), ``m >= n``.
     n_starts
-        Number of starting translations, >= 1.
+        Number of starting translations, >= 1; default 8 (always 1 when
+        ``n == m``).
     rng
         Draws the random restarts; default ``np.random.default_rng(0)``.
     max_iter
         Maximum alternation rounds per start.
     tol
         Stop a start when the cost decreases by at most ``tol`` relative.
+    method
+        ``"exact"``, ``"sparse"`` or ``"auto"`` (exact while
+        ``n * m <= EXACT_MAX_PAIRS``).
 
     Returns
     -------
     Fit
     """
-    p, f = _check_pair(points, formation, "points", n_starts)
+    p, f, sparse = _check_pair(points, formation, "points", n_starts, method)
     rng = np.random.default_rng(0) if rng is None else rng
     if len(p) == len(f):
         n_starts = 1  # the centroid alignment is optimal for every assignment
+    elif n_starts is None:
+        n_starts = 8
     offsets = _initial_offsets(p, f, n_starts, rng)
-    a, c, cost = _alternate(p, f, offsets, squared=True, max_iter=max_iter, tol=tol)
+    alternate = _alternate_sparse if sparse else _alternate
+    a, c, cost = alternate(p, f, offsets, squared=True, max_iter=max_iter, tol=tol)
     return Fit(
         assignment=_frozen(a.astype(np.intp)),
         translation=_frozen(c),
         rms=math.sqrt(max(cost, 0.0) / len(p)),
+        method=_SPARSE_NAME if sparse else "exact",
     )
