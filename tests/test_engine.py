@@ -107,6 +107,10 @@ def _scenario_for(protocol: str, seed: int):
 
         p = 0.3 if protocol != "ch4-arbitrary" else None
         return ch4_scenario(2, protocol, activation_probability=p, seed=seed)
+    if PROTOCOLS.get(protocol).objective == "lattice":
+        from swarmshaper.experiments.ch3 import thesis_scenario as ch3_scenario
+
+        return ch3_scenario(protocol, seed=seed)
     return thesis_scenario(protocol, seed=seed)
 
 
@@ -130,6 +134,8 @@ def test_every_protocol_is_deterministic(protocol):
         "ch4-arbitrary",
         "ch4-probabilistic",
         "ch4-arbitrary-plus",
+        "ch3-scalable",
+        "ch3-scalable-plus",
     ],
 )
 def test_translation_invariance(protocol):

@@ -126,7 +126,10 @@ class ArenaModel(StrictModel):
 
 
 class JoinModel(StrictModel):
-    positions: list[Point] = Field(min_length=1)
+    positions: list[Point] | None = Field(None, min_length=1)
+    count: int | None = Field(None, ge=1, le=200_000)
+    near: Length | None = None
+    gap: Gap | None = None
     radius: Gap | None = None
     heading: Finite | None = None
 
@@ -502,7 +505,23 @@ def _events(
             raise InputError(f"{f}.t", f"{ev.t:g} s is after stop.t_max = {t_max:g} s")
         if (ev.join is None) == (ev.leave is None):
             raise InputError(f, "give exactly one of 'join' or 'leave'")
+        if ev.join is not None and ev.join.positions is None:
+            jm = ev.join
+            if jm.count is None or jm.near is None:
+                raise InputError(f"{f}.join", "give positions, or count and near")
+            if jm.near <= 0:
+                raise InputError(f"{f}.join.near", "must be > 0")
+            gap = jm.near / 2 if jm.gap is None else jm.gap
+            if gap >= jm.near:
+                raise InputError(f"{f}.join.gap", f"must be below near = {jm.near:g} m")
+            out.append(
+                Join(ev.t, None, jm.radius, jm.heading, count=jm.count, near=jm.near, gap=gap)
+            )
+            next_uid += jm.count
+            continue
         if ev.join is not None:
+            if ev.join.count is not None or ev.join.near is not None or ev.join.gap is not None:
+                raise InputError(f"{f}.join", "give positions, or count and near, not both")
             pos = np.asarray(ev.join.positions, dtype=float)
             _check_coords(pos, f"{f}.join.positions")
             r = radius if ev.join.radius is None else ev.join.radius
@@ -674,7 +693,7 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
             raise InputError("robots.points", f"protocol '{m.protocol}' claims no map points")
     t_max = m.stop.t_max
     events = _events(m, n, t_max, proto_cls.fixed_team, r.radius)
-    n_joins = sum(e.positions.shape[0] for e in events if isinstance(e, Join))
+    n_joins = sum(e.size for e in events if isinstance(e, Join))
     _check_sizes(m, lim, n, n_joins, dt)
     arena = None
     if m.arena is not None:

@@ -26,6 +26,7 @@ can drive it too, and can replace the plant or override commands.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -516,6 +517,16 @@ class Simulation:
         while self._pending and self._pending[0].t <= t + eps:
             ev = self._pending.pop(0)
             if isinstance(ev, Join):
+                if ev.positions is None:
+                    if self.world.n == 0:
+                        from swarmshaper.errors import InputError
+
+                        raise InputError(
+                            "events.join.near", f"no robot left to join near at t = {ev.t:g} s"
+                        )
+                    ev = dataclasses.replace(
+                        ev, positions=ev.place(self.world.positions, self._rng_events)
+                    )
                 self._check_join(ev)
                 self.add_robots(ev.positions, ev.role, ev.radius, ev.heading)
             elif isinstance(ev, Leave):

@@ -4,6 +4,7 @@ from swarmshaper.protocols import (  # noqa: F401
     centralised,
     ch2_conflict,
     ch2_most_neighbour,
+    ch3_scalable,
     ch4_arbitrary,
     ch6_follow,
 )

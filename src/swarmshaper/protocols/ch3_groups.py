@@ -78,8 +78,6 @@ from swarmshaper.errors import InputError
 from swarmshaper.formations.scalable import (
     COMPACTNESS,
     Compactness,
-    compactness_violation,
-    is_collinear,
     is_exclusive,
 )
 from swarmshaper.protocols.ch4_groups import local_points, mutual_neighbour_groups
@@ -91,6 +89,7 @@ __all__ = [
     "communal_group_references",
     "communal_pairs",
     "communal_triples",
+    "compact_triples",
     "is_compatible",
     "is_exclusive",
     "reference_sets",
@@ -190,21 +189,93 @@ def communal_triples(
     """
     _check_compactness(compactness)
     pts, adj = _local_view(displacements, R, check_range)
-    n = pts.shape[0]
-    out = []
-    for tri in itertools.combinations(range(n), 3):
-        if own_only and tri[0] != 0:
-            break  # combinations are lexicographic: no later triple holds 0
-        p, q, r = tri
-        if not (adj[p, q] and adj[p, r] and adj[q, r]):
-            continue
-        members = pts[list(tri)]
-        if is_collinear(members, tol=tol):
-            continue
-        rest = np.delete(pts, list(tri), axis=0)
-        if compactness_violation(members, rest, compactness, tol=tol) is None:
-            out.append(tri)
-    return out
+    tri = _triple_index(pts.shape[0], own_only)
+    keep = compact_triples(pts, tri, compactness, adjacency=adj, tol=tol)
+    return [(int(p), int(q), int(r)) for p, q, r in tri[keep]]
+
+
+def _triple_index(n: int, own_only: bool) -> np.ndarray:
+    """``(T, 3)`` the triples of ``range(n)`` in lexicographic order (with 0 only)."""
+    if own_only:
+        pairs = list(itertools.combinations(range(1, n), 2))
+        return np.array([(0, q, r) for q, r in pairs], dtype=np.intp).reshape(-1, 3)
+    return np.array(list(itertools.combinations(range(n), 3)), dtype=np.intp).reshape(-1, 3)
+
+
+def compact_triples(
+    points: np.ndarray,
+    triples: np.ndarray,
+    compactness: Compactness = "empty",
+    *,
+    adjacency: np.ndarray | None = None,
+    tol: float = 1e-9,
+) -> np.ndarray:
+    """Which triples of a point set are communal-neighbour triples, all at once.
+
+    The vectorised test behind :func:`communal_triples`: a triple passes when
+    its members are mutually adjacent (``adjacency``; None: all are), not
+    collinear (:func:`~swarmshaper.formations.scalable.is_collinear`), and
+    compact in the whole set (reading ``compactness``, the test of
+    :func:`~swarmshaper.formations.scalable.compactness_violation`, with the
+    same tolerances: one ``tol`` times the set's extent for ``"empty"``).
+
+    Parameters
+    ----------
+    points
+        ``(n, 2)`` the set g (local points; only differences matter).
+    triples
+        ``(T, 3)`` member indices into ``points``.
+    compactness
+        ``"empty"`` or ``"spread"``.
+    adjacency
+        ``(n, n)`` bool in-range matrix, or None.
+    tol
+        Relative tolerance.
+
+    Returns
+    -------
+    np.ndarray
+        ``(T,)`` bool.
+    """
+    _check_compactness(compactness)
+    tri = np.asarray(triples, dtype=np.intp).reshape(-1, 3)
+    n = points.shape[0]
+    if tri.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
+    ok = np.ones(tri.shape[0], dtype=bool)
+    if adjacency is not None:
+        a, b, c = tri.T
+        ok &= adjacency[a, b] & adjacency[a, c] & adjacency[b, c]
+    P = points[tri]  # (T, 3, 2)
+    sides = P[:, [1, 2, 2]] - P[:, [0, 0, 1]]  # edges 01, 02, 12
+    side_len = np.hypot(sides[..., 0], sides[..., 1])
+    span = side_len.max(axis=1)
+    area2 = np.abs(sides[:, 0, 0] * sides[:, 1, 1] - sides[:, 0, 1] * sides[:, 1, 0])
+    ok &= (span > 0) & (area2 > tol * span * span)  # is_collinear
+    member = np.zeros((tri.shape[0], n), dtype=bool)
+    member[np.arange(tri.shape[0])[:, None], tri] = True
+    if compactness == "spread":
+        far = np.hypot(
+            points[None, :, None, 0] - P[:, None, :, 0], points[None, :, None, 1] - P[:, None, :, 1]
+        ).max(axis=2)  # (T, n) farthest vertex
+        bad = (far < span[:, None] * (1.0 - tol)) & ~member
+        return ok & ~bad.any(axis=1)
+    # "empty": Definition 3.5.1 "closed", as formations.scalable._separated on a triangle
+    pts_all = points
+    eps = tol * max(float(np.max(np.ptp(pts_all, axis=0))), 1e-300)
+    separated = np.zeros((tri.shape[0], n), dtype=bool)
+    for e, (p, r) in enumerate(((0, 2), (0, 1), (1, 0))):  # edge e, its start, the third vertex
+        edge = sides[:, e]
+        length = side_len[:, e]
+        live = length > eps
+        unit = np.where(live[:, None], edge / np.maximum(length, 1e-300)[:, None], 0.0)
+        normal = np.stack([-unit[:, 1], unit[:, 0]], axis=1)
+        start = P[:, p]
+        s_third = np.einsum("tk,tk->t", P[:, r] - start, normal)
+        side = np.where(s_third > eps, 1.0, -1.0)
+        s_out = np.einsum("tnk,tk->tn", pts_all[None, :, :] - start[:, None, :], normal)
+        separated |= live[:, None] & (s_out * side[:, None] < -eps)
+    return ok & ~(~separated & ~member).any(axis=1)
 
 
 def communal_pairs(
