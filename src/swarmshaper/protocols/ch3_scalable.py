@@ -126,6 +126,7 @@ __all__ = [
 QUANTUM = 1e-6
 #: Relative tolerance of the geometric tests and of energy ties.
 _TOL = 1e-9
+_NONE = Decision(None, "none")
 _PERMS3 = np.array(list(itertools.permutations(range(3))), dtype=np.intp)
 _BLOCK = np.array(list(itertools.product(range(-2, 3), repeat=2)), dtype=np.int64)
 
@@ -693,8 +694,177 @@ class ScalableMapper:
 
 
 # ---------------------------------------------------------------------------
+# grain repair (ch3-scalable-plus, option grain = "majority")
+# ---------------------------------------------------------------------------
+
+#: A generic direction that orders two lattice phases the same way at both ends.
+_YIELD_DIR = np.array([math.cos(0.3), math.sin(0.3)])
+_BLOCK3 = np.array(list(itertools.product(range(-1, 2), repeat=2)), dtype=np.int64)
+
+
+class GrainRule:
+    """Local repair of grain boundaries between patches of different lattice phase.
+
+    Pure functions of one robot's sensed displacements (no IDs, no messages,
+    no positions); see :class:`ScalablePlusProtocol` for what they assume.
+
+    Parameters
+    ----------
+    lattice
+        The scalable formation (its reduced generators and R).
+    tolerance
+        Largest error (m) of a good link.
+    site_weight
+        Metres of distance to a free site worth one more neighbour adjacent to it.
+    phase_width
+        Largest distance (m) between two phases that count as the same (their
+        robots are then pulled onto one lattice by the edges).
+    """
+
+    def __init__(
+        self,
+        lattice: ScalableFormation,
+        tolerance: float,
+        site_weight: float,
+        phase_width: float = 2.5,
+    ) -> None:
+        self.basis = np.asarray(lattice.generators, dtype=float)
+        self.inv = np.linalg.inv(self.basis)
+        self.R = float(lattice.R)
+        self.tol = float(tolerance)
+        self.width = float(phase_width)
+        self.weight = float(site_weight)
+        self.shortest = float(np.hypot(*self.basis.T).min())
+        span = int(math.ceil(self.R / self.shortest)) + 2
+        ii, jj = np.meshgrid(np.arange(-span, span + 1), np.arange(-span, span + 1), indexing="ij")
+        off = np.column_stack([ii.ravel(), jj.ravel()]) @ self.basis
+        self.sites = off[np.hypot(*off.T) <= self.R + self.shortest]  # includes 0
+
+    def wrap(self, v: np.ndarray) -> np.ndarray:
+        """``v`` minus its nearest lattice point (0 included): the phase offset."""
+        v = np.asarray(v, dtype=float)
+        flat = v.reshape(-1, 2)
+        base = np.rint(flat @ self.inv)
+        cand = (base[:, None, :] + _BLOCK3[None]) @ self.basis  # (m, 9, 2)
+        diff = flat[:, None, :] - cand
+        k = np.argmin(np.einsum("mkj,mkj->mk", diff, diff), axis=1)
+        return diff[np.arange(flat.shape[0]), k].reshape(v.shape)
+
+    def bad_links(self, d: np.ndarray) -> np.ndarray:
+        """``(k,)`` bool: sensed displacements off every nonzero lattice vector
+        by more than the tolerance, or near 0 (a shared site)."""
+        r = np.hypot(*self.wrap(d).reshape(-1, 2).T)
+        return (r > self.tol) | (np.hypot(*np.asarray(d).reshape(-1, 2).T) < 0.5 * self.shortest)
+
+    def plan(self, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool] | None:
+        """The repaired edges of a robot with displacements ``d`` (``(k, 2)``).
+
+        1. Phases: each neighbour's offset ``wrap(d_j)`` from the robot's own
+           lattice; the support of a phase is the number of neighbours within
+           the tolerance of it.
+        2. The robot keeps its own phase unless a foreign phase has more
+           support, or as much and lies on the yielding side
+           (``wrap(c) . e > 0`` for a fixed direction e, so of two robots
+           across a boundary with equal support exactly one yields).
+        3. Its site: among the sites of that phase within R that no neighbour
+           is nearer to than the robot (and none within ``0.4 x`` the
+           shortest displacement), adjacent to at least one neighbour of the
+           phase, the one minimising ``|s| - site_weight * adjacency``.
+        4. Edges: to the neighbours of the phase, each wanting the lattice
+           vector ``d_j - s``; neighbours of other phases pull nothing.
+
+        Returns
+        -------
+        (partners, desired, switched) or None
+            Local indices (>= 1) and desired displacements of the edges, and
+            whether the robot left its phase; None when no phase has the
+            support of two neighbours or no site qualifies (keep the plan).
+        """
+        d = np.asarray(d, dtype=float).reshape(-1, 2)
+        k = d.shape[0]
+        if k < 2:
+            return None
+        r = self.wrap(d)  # (k, 2)
+        cand = np.vstack([np.zeros((1, 2)), r])  # candidate phases: own, then each neighbour's
+        gap = np.hypot(*self.wrap(cand[:, None, :] - r[None, :, :]).transpose(2, 0, 1))
+        same = gap <= self.width  # (k + 1, k)
+        support = same.sum(axis=1)
+        own_phase = np.hypot(*cand.T) <= self.width
+        foreign = np.flatnonzero(~own_phase)
+        choice = 0
+        ahead = foreign[(cand[foreign] @ _YIELD_DIR > 0.0) & (support[foreign] >= 2)]
+        if ahead.size:
+            choice = int(ahead[np.argmax(support[ahead])])
+        if support[choice] < 2:
+            return None
+        members = np.flatnonzero(same[choice])
+        c = cand[choice] + self.wrap(r[members] - cand[choice]).mean(axis=0)
+        s = c + self.sites  # (m, 2) the sites of the phase around the robot
+        dist = np.hypot(*s.T)
+        gaps = np.hypot(*(d[None, :, :] - s[:, None, :]).transpose(2, 0, 1))  # (m, k)
+        free = (gaps.min(axis=1) > np.maximum(dist, 0.4 * self.shortest)) & (dist <= self.R)
+        to_members = gaps[:, members]
+        adjacency = ((to_members <= self.R * (1 + 1e-9)) & (to_members > self.tol)).sum(axis=1)
+        ok = free & (adjacency >= 1)
+        if not ok.any():
+            return None
+        score = np.where(ok, dist - self.weight * np.minimum(adjacency, 3), np.inf)
+        site = s[int(np.argmin(score))]
+        rel = d[members] - site
+        desired = np.rint(rel @ self.inv) @ self.basis
+        keep = np.hypot(*desired.T) > 0.0
+        return members[keep] + 1, desired[keep], bool(choice != 0)
+
+
+# ---------------------------------------------------------------------------
 # the brains
 # ---------------------------------------------------------------------------
+
+
+_MIX = np.uint64(0x9E3779B97F4A7C15)
+
+
+def _mix(x: np.ndarray) -> np.ndarray:
+    """A 64-bit mixing of integers (wrapping arithmetic)."""
+    z = x.astype(np.uint64) * _MIX
+    z ^= z >> np.uint64(29)
+    z *= np.uint64(0xBF58476D1CE4E5B9)
+    z ^= z >> np.uint64(32)
+    return z
+
+
+def _row_sums(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Per-row wrapping sums of uint64 ``values`` over CSR ``offsets``."""
+    n = offsets.size - 1
+    out = np.zeros(n, dtype=np.uint64)
+    if values.size == 0:
+        return out
+    nonempty = offsets[1:] > offsets[:-1]
+    out[nonempty] = np.add.reduceat(values, offsets[:-1][nonempty])
+    return out
+
+
+def label_signature(labels: np.ndarray, offsets: np.ndarray | None = None) -> np.ndarray:
+    """Order-free 63-bit hash of each row's set of track labels (CSR rows, or one row)."""
+    if offsets is None:
+        offsets = np.array([0, labels.size])
+    with np.errstate(over="ignore"):
+        h = _row_sums(_mix(labels.astype(np.int64) + 1), offsets)
+        h = _mix(h.astype(np.uint64) ^ (np.diff(offsets).astype(np.uint64) << np.uint64(48)))
+    return (h >> np.uint64(1)).astype(np.int64)
+
+
+def displacement_signature(
+    labels: np.ndarray, displacements: np.ndarray, offsets: np.ndarray | None = None
+) -> np.ndarray:
+    """Order-free 63-bit hash of each row's labels and displacements rounded to 1 m."""
+    if offsets is None:
+        offsets = np.array([0, labels.size])
+    q = np.rint(displacements).astype(np.int64) & 0xFFFFF
+    key = (labels.astype(np.int64) << 40) ^ (q[:, 0] << 20) ^ q[:, 1]
+    with np.errstate(over="ignore"):
+        h = _mix(_row_sums(_mix(key), offsets))
+    return (h >> np.uint64(1)).astype(np.int64)
 
 
 @dataclass
@@ -722,6 +892,15 @@ class Ch3Memory:
     runs: int = 0
     valid: int = 0
     fallbacks: int = 0
+    #: order-free hash of ``seen`` (:func:`label_signature`)
+    signature: int = -1
+    #: ``ch3-scalable-plus`` grain repair: in use since its first run, its runs,
+    #: the runs that left the robot's phase, and the hash of the sensed
+    #: displacements (1 m) at its last stalled run
+    grain: bool = False
+    grain_runs: int = 0
+    switches: int = 0
+    grain_key: int = -1
 
 
 class Ch3Options(StrictModel):
@@ -800,12 +979,61 @@ class _Ch3Base(Brain):
         return view.neighbour_ids[partners - 1].astype(np.int64), desired
 
     def decide(self, view: LocalView, memory: Ch3Memory) -> Decision:
-        seen = np.sort(view.neighbour_ids.astype(np.int64))
-        if not self.every_step and memory.runs and np.array_equal(seen, memory.seen):
-            return Decision(None, "none")
+        sig = int(label_signature(view.neighbour_ids)[0])
+        if not self.every_step and memory.runs and sig == memory.signature:
+            return self._quiet(view, memory)
+        return self._run(view, memory, sig)
+
+    def decide_batch(
+        self, batch: ViewBatch, rows: np.ndarray, memories: list[Any], workspace: Workspace
+    ) -> list[Decision] | None:
+        """Vectorised :meth:`decide` for ``trigger = "neighbours-changed"``.
+
+        The order-free hash of each row's track labels is compared with the one
+        its memory holds; only rows whose neighbour set changed run the
+        protocol (one robot at a time, each on its own view), the others
+        return ``"none"`` at no Python cost per robot (plus :meth:`_quiet_rows`).
+        Same outcome as :meth:`decide` row by row.
+        """
+        if self.every_step:
+            return None
+        sig = label_signature(batch.neighbour_ids, batch.offsets)
+        old = np.fromiter(
+            (memories[i].signature if memories[i].runs else -2 for i in rows.tolist()),
+            dtype=np.int64,
+            count=rows.size,
+        )
+        out = [_NONE] * rows.size
+        moved = sig[rows] != old
+        for idx in np.flatnonzero(moved).tolist():
+            i = int(rows[idx])
+            out[idx] = self._run(batch.view(i), memories[i], int(sig[i]))
+        self._quiet_rows(batch, rows, ~moved, memories, workspace, out)
+        return out
+
+    def _quiet(self, view: LocalView, memory: Ch3Memory) -> Decision:
+        """An activation with an unchanged neighbour set (nothing for the thesis)."""
+        return _NONE
+
+    def _quiet_rows(
+        self,
+        batch: ViewBatch,
+        rows: np.ndarray,
+        quiet: np.ndarray,
+        memories: list[Any],
+        workspace: Workspace,
+        out: list[Decision],
+    ) -> None:
+        """:meth:`_quiet` of the rows ``rows[quiet]``, vectorised (fills ``out``)."""
+
+    def _run(self, view: LocalView, memory: Ch3Memory, sig: int) -> Decision:
         memory.runs += 1
-        memory.seen = seen
+        memory.seen = np.sort(view.neighbour_ids.astype(np.int64))
+        memory.signature = sig
         labels, desired = self.plan_edges(view, memory)
+        return self._store(memory, labels, desired)
+
+    def _store(self, memory: Ch3Memory, labels: np.ndarray, desired: np.ndarray) -> Decision:
         changed = (
             labels.shape != memory.labels.shape
             or not np.array_equal(labels, memory.labels)
@@ -851,6 +1079,11 @@ class PlusOptions(Ch3Options):
     linear_zone: NonNegative = 2.0
     edges: Literal["group", "edge", "nearest"] = "edge"
     adjacency: Literal["range", "lattice"] = "lattice"
+    grain: Literal["off", "majority"] = "majority"
+    grain_tolerance: NonNegative = 0.5
+    phase_width: NonNegative = 2.5
+    stall_speed: NonNegative = 0.5
+    site_weight: NonNegative = 3.0
 
 
 @PROTOCOLS.register("ch3-scalable-plus")
@@ -860,13 +1093,122 @@ class ScalablePlusProtocol(_Ch3Base):
     name = "ch3-scalable-plus"
     Options = PlusOptions
 
-    def control(self, batch: ViewBatch, memories: list[Any], workspace: Workspace) -> np.ndarray:
-        obs, phi = self.edge_errors(batch, memories, workspace)
+    def __init__(self, context: BrainContext, options: StrictModel | None = None) -> None:
+        super().__init__(context, options)
+        self.grain = (
+            GrainRule(
+                context.lattice,
+                float(self.options.grain_tolerance),
+                float(self.options.site_weight),
+                float(self.options.phase_width),
+            )
+            if self.options.grain == "majority"
+            else None
+        )
+
+    def command_of(self, obs: np.ndarray, phi: np.ndarray, n: int) -> np.ndarray:
+        """``(n, 2)`` (3.8) with a linear zone: ``phi / max(|phi|, c tau q)`` summed."""
         c = float(self.options.linear_zone)
         if c == 0.0:
-            return unit_edge_control(obs, phi, batch.n)[0]
-        q = np.bincount(obs, minlength=batch.n).astype(float)
+            return unit_edge_control(obs, phi, n)[0]
+        q = np.bincount(obs, minlength=n).astype(float)
         zone = c * self.context.dt * q[obs]
         norm = np.sqrt(np.einsum("ij,ij->i", phi, phi))
         scale = 1.0 / np.maximum(norm, np.maximum(zone, 1e-12))
-        return sum_rows(obs, phi * scale[:, None], batch.n)
+        return sum_rows(obs, phi * scale[:, None], n)
+
+    def control(self, batch: ViewBatch, memories: list[Any], workspace: Workspace) -> np.ndarray:
+        obs, phi = self.edge_errors(batch, memories, workspace)
+        return self.command_of(obs, phi, batch.n)
+
+    # -- grain repair ------------------------------------------------------------
+    def plan_edges(self, view: LocalView, memory: Ch3Memory) -> tuple[np.ndarray, np.ndarray]:
+        if self.grain is not None and memory.grain:
+            got = self._grain_edges(view, memory)
+            if got is not None:
+                return got
+        return super().plan_edges(view, memory)
+
+    def _grain_edges(
+        self, view: LocalView, memory: Ch3Memory
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        res = self.grain.plan(view.displacements)
+        if res is None:
+            return None
+        partners, desired, switched = res
+        memory.grain = True
+        memory.grain_runs += 1
+        memory.switches += int(switched)
+        return view.neighbour_ids[partners - 1].astype(np.int64), desired
+
+    def _stalled(self, view: LocalView, memory: Ch3Memory, key: int) -> Decision:
+        """A stalled robot with a bad link: the grain repair, once per configuration."""
+        memory.grain_key = key
+        got = self._grain_edges(view, memory)
+        if got is None:
+            return _NONE
+        return self._store(memory, *got)
+
+    def _own_command(self, view: LocalView, memory: Ch3Memory) -> np.ndarray:
+        """The robot's command from its remembered edges and its view."""
+        ids = view.neighbour_ids.astype(np.int64)
+        if ids.size == 0 or memory.labels.size == 0:
+            return np.zeros(2)
+        order = np.argsort(ids, kind="stable")
+        pos = np.minimum(np.searchsorted(ids[order], memory.labels), ids.size - 1)
+        hit = ids[order][pos] == memory.labels
+        rows = order[pos[hit]]
+        phi = view.displacements[rows] - memory.desired[hit]
+        return self.command_of(np.zeros(rows.size, dtype=np.intp), phi, 1)[0]
+
+    def _quiet(self, view: LocalView, memory: Ch3Memory) -> Decision:
+        if self.grain is None:
+            return _NONE
+        d = view.displacements
+        if d.shape[0] == 0 or not self.grain.bad_links(d).any():
+            return _NONE
+        key = int(displacement_signature(view.neighbour_ids, d)[0])
+        if key == memory.grain_key:
+            return _NONE
+        if np.hypot(*self._own_command(view, memory)) > float(self.options.stall_speed):
+            return _NONE
+        return self._stalled(view, memory, key)
+
+    def _quiet_rows(self, batch, rows, quiet, memories, workspace, out) -> None:
+        if self.grain is None or batch.observer.size == 0:
+            return
+        n = batch.n
+        bad = self.grain.bad_links(batch.displacements)
+        bad_row = np.bincount(batch.observer[bad], minlength=n) > 0
+        cand = np.flatnonzero(quiet & bad_row[rows])
+        if cand.size == 0:
+            return
+        stack = workspace.get("ch3-stall-edges", EdgeStack)
+        obs, lrows, des = stack.match(batch)
+        u = self.command_of(obs, batch.displacements[lrows] - des, n)
+        speed = np.hypot(u[:, 0], u[:, 1])
+        cand = cand[speed[rows[cand]] <= float(self.options.stall_speed)]
+        if cand.size == 0:
+            return
+        keys = displacement_signature(batch.neighbour_ids, batch.displacements, batch.offsets)
+        for idx in cand.tolist():
+            i = int(rows[idx])
+            if keys[i] != memories[i].grain_key:
+                out[idx] = self._stalled(batch.view(i), memories[i], int(keys[i]))
+
+    def decide_batch(
+        self, batch: ViewBatch, rows: np.ndarray, memories: list[Any], workspace: Workspace
+    ) -> list[Decision] | None:
+        """As :meth:`_Ch3Base.decide_batch`; with the grain repair, a stacked copy
+        of the remembered edges (kept current here) gives every row's command
+        for the stall test."""
+        if self.grain is None:
+            return super().decide_batch(batch, rows, memories, workspace)
+        stack = workspace.get("ch3-stall-edges", EdgeStack)
+        stack.update(batch.uid, workspace.changed, memories)
+        out = super().decide_batch(batch, rows, memories, workspace)
+        if out is not None:
+            done = [int(rows[k]) for k, dec in enumerate(out) if dec.event != "none"]
+            if done:
+                stack.update(batch.uid, np.asarray(done, dtype=np.intp), memories)
+        return out
