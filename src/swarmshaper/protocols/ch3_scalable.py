@@ -769,7 +769,14 @@ class GrainRule:
         3. Its site: among the sites of that phase within R that no neighbour
            is nearer to than the robot (and none within ``0.4 x`` the
            shortest displacement), adjacent to at least one neighbour of the
-           phase, the one minimising ``|s| - site_weight * adjacency``.
+           phase, the one minimising ``|s| - site_weight * adjacency``.  A
+           robot that leaves its phase ignores the neighbours of its old
+           phase (they leave too) except within ``0.4 x`` the shortest
+           displacement of the new phase's robots.  With no such site, a
+           robot sharing a site with a neighbour ahead of it (``d_j . e > 0``)
+           heads outwards (away from its neighbours' centroid) to the
+           farthest site of its phase within R, and re-plans as its
+           neighbours change (a surplus robot migrates to the patch edge).
         4. Edges: to the neighbours of the phase, each wanting the lattice
            vector ``d_j - s``; neighbours of other phases pull nothing.
 
@@ -802,14 +809,33 @@ class GrainRule:
         s = c + self.sites  # (m, 2) the sites of the phase around the robot
         dist = np.hypot(*s.T)
         gaps = np.hypot(*(d[None, :, :] - s[:, None, :]).transpose(2, 0, 1))  # (m, k)
-        free = (gaps.min(axis=1) > np.maximum(dist, 0.4 * self.shortest)) & (dist <= self.R)
+        if choice == 0:  # no neighbour nearer the site than the robot
+            free = gaps.min(axis=1) > np.maximum(dist, 0.4 * self.shortest)
+        else:  # robots of its old phase are leaving too: only the others can block
+            others = ~same[0] & ~same[choice]
+            near = np.full(dist.shape, np.inf)
+            if others.any():
+                near = gaps[:, others].min(axis=1)
+            free = (gaps[:, members].min(axis=1) > 0.4 * self.shortest) & (near > dist)
+        free &= dist <= self.R
         to_members = gaps[:, members]
         adjacency = ((to_members <= self.R * (1 + 1e-9)) & (to_members > self.tol)).sum(axis=1)
         ok = free & (adjacency >= 1)
-        if not ok.any():
-            return None
-        score = np.where(ok, dist - self.weight * np.minimum(adjacency, 3), np.inf)
-        site = s[int(np.argmin(score))]
+        if ok.any():
+            score = np.where(ok, dist - self.weight * np.minimum(adjacency, 3), np.inf)
+            site = s[int(np.argmin(score))]
+        else:
+            # a surplus robot on a shared site with no free site in range: of
+            # the pair, the one with its partner ahead leaves, outwards (away
+            # from its neighbours' centroid), to a site of its phase
+            close = np.hypot(*d.T) < 0.4 * self.shortest
+            if not np.any(close & (d @ _YIELD_DIR > 0.0)):
+                return None
+            out = -d.mean(axis=0)
+            norm = math.hypot(*out)
+            out = out / norm if norm > 1e-9 else _YIELD_DIR
+            reach = np.where(dist <= self.R, s @ out, -np.inf)
+            site = s[int(np.argmax(reach))]
         rel = d[members] - site
         desired = np.rint(rel @ self.inv) @ self.basis
         keep = np.hypot(*desired.T) > 0.0
