@@ -220,6 +220,47 @@ def reproduce_ch2(runs: int, out_dir: Path, seed: int) -> None:
         click.echo(f"wrote {p}")
 
 
+@reproduce.command("ch3")
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("out/ch3"),
+    show_default=True,
+)
+@click.option(
+    "--runs", type=click.IntRange(1, 1000), default=9, show_default=True, help="Table 3.1 runs."
+)
+@click.option(
+    "--seeds",
+    type=click.IntRange(1, 10_000),
+    default=20,
+    show_default=True,
+    help="Starts of the 9-robot case per variant for the success rate.",
+)
+@click.option(
+    "--team-seeds",
+    type=click.IntRange(1, 10_000),
+    default=50,
+    show_default=True,
+    help="Seeds of the growth and of the failure run.",
+)
+def reproduce_ch3(out_dir: Path, runs: int, seeds: int, team_seeds: int) -> None:
+    """Section 3.6: Table 3.1 beside the thesis's, Figures 3.1-3.3, growth and failure."""
+    from swarmshaper.experiments.ch3 import reproduce
+    from swarmshaper.outdir import check_out_dir
+
+    try:
+        check_out_dir(out_dir)
+    except InputError as e:
+        _fail_input(e)
+    paths = reproduce(
+        out_dir, runs=runs, seeds=seeds, team_seeds=team_seeds, progress=sys.stderr.isatty()
+    )
+    for p in paths:
+        click.echo(f"wrote {p}")
+
+
 @reproduce.command("ch4")
 @click.option(
     "--out",

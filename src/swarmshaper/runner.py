@@ -19,7 +19,7 @@ from swarmshaper.build import build_simulation, seeds, start_positions
 from swarmshaper.engine.recorder import Recording
 from swarmshaper.scenario import Scenario, load_scenario
 
-__all__ = ["RunResult", "run", "run_file", "start_positions", "seeds", "JSON_KEYS"]
+__all__ = ["RunResult", "run", "result_of", "run_file", "start_positions", "seeds", "JSON_KEYS"]
 
 #: the keys ``simulate --json`` always prints
 JSON_KEYS = (
@@ -125,7 +125,13 @@ def run(
         scenario = scenario.with_seed(seed)
     sim = build_simulation(scenario)
     sim.reset(progress)
-    out = sim.run(progress)
+    return result_of(scenario, sim, sim.run(progress))
+
+
+def result_of(scenario: Scenario, sim: Any, out: Any = None) -> RunResult:
+    """The :class:`RunResult` (metrics, recording) of a simulation of ``scenario``
+    stepped as far as the caller wanted; ``out`` is its ``output()`` if at hand."""
+    out = sim.output() if out is None else out
     x = out.extra
     assign = out.measures.get("assignment")
     summ: dict[str, Any] = {}

@@ -759,6 +759,23 @@ class Simulation:
         b = self._batch
         return {int(b.uid[r]): b.view(r) for r in range(b.n)}
 
+    def resolve_labels(self) -> dict[int, dict[int, int]]:
+        """For analysis only: ``{observer uid: {neighbour label: neighbour uid}}``.
+
+        What the labels in the current views stand for (track labels, or the
+        IDs of Chapter 2's messages).  A robot never sees this; a study uses
+        it to name the neighbours a robot's memory refers to.
+        """
+        self.views()  # make sure the next step's views exist
+        links, b = self._links, self._batch
+        uid = self.world.uid
+        out: dict[int, dict[int, int]] = {int(u): {} for u in uid.tolist()}
+        for o, lab, t in zip(
+            links.observer.tolist(), b.neighbour_ids.tolist(), links.target.tolist(), strict=True
+        ):
+            out[int(uid[o])][int(lab)] = int(uid[t])
+        return out
+
     def measures(self) -> dict[str, Any]:
         """The current value of every measure, flattened into one dict."""
         out: dict[str, Any] = {}
