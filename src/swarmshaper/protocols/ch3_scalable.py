@@ -11,7 +11,8 @@ Registered protocols
     Protocol 3.5.1 as written (our readings below), run at every step.
 ``ch3-scalable-plus``
     Our improvement (:class:`ScalablePlusProtocol`; what it assumes beyond
-    the chapter is listed there).
+    the chapter is listed there), with the grain repair
+    (:class:`GrainRule`) that lets large teams reach one lattice phase.
 
 The controller (3.8) and the dynamics
 -------------------------------------
@@ -1114,7 +1115,47 @@ class PlusOptions(Ch3Options):
 
 @PROTOCOLS.register("ch3-scalable-plus")
 class ScalablePlusProtocol(_Ch3Base):
-    """Improved Chapter 3 protocol (ours)."""
+    """Improved Chapter 3 protocol (ours).
+
+    Options (:class:`PlusOptions`): ``trigger = "neighbours-changed"`` (run
+    the protocol only when the set of tracked neighbours changed; the check
+    is vectorised over the team in :meth:`decide_batch` by an order-free hash
+    of the track labels), ``linear_zone`` (the controller (3.8) becomes linear
+    within ``c tau q`` of an edge's goal, so robots settle instead of
+    chattering), ``edges`` (``"edge"``: one edge per neighbour, its map from
+    the largest reference containing both ends), ``adjacency = "lattice"``
+    (two robots are neighbours for the groups only when their displacement is
+    nearer an element of Upsilon than any other displacement of F).
+
+    Grain repair (``grain = "majority"``, the default; ``"off"`` restores the
+    earlier behaviour).  Patches that nucleate apart settle on lattices of
+    different *phase* (translation modulo F); where they meet, links are in no
+    Upsilon pattern and the edges of both sides hold the boundary robots in
+    place: a grain boundary that (3.8) never removes.  A robot that is
+    *stalled* (its command below ``stall_speed``) while it senses a *bad*
+    link (farther than ``grain_tolerance`` from every nonzero lattice
+    vector, or a shared site) runs :class:`GrainRule` once per configuration
+    of its sensed displacements (rounded to 1 m); from then on its protocol
+    runs use the rule's edges instead of Protocol 3.5.1.  The rule groups
+    its neighbours by phase (``phase_width``), joins the phase *ahead* of its
+    own (a fixed direction ``e`` orders the two phases of a boundary the same
+    way at both ends, so exactly one side yields and boundaries sweep
+    through the yielding patch), heads for a free site of that phase next to
+    its robots, and keeps edges only to them (desired: exact lattice
+    vectors).  A surplus robot on a shared site with no free site in range
+    moves outwards.
+
+    What it assumes beyond the thesis: a robot knows F's generators (to
+    reduce a displacement modulo F), and all robots share the fixed
+    direction ``e`` in the frame in which Upsilon is given (the thesis's
+    robots already share that frame, since (3.8) compares sensed
+    displacements with elements of Upsilon).  It uses only the robot's own
+    sensed displacements, its track labels and its memory (no IDs, no
+    messages, no positions); its work is ``O(k^2 + k |sites|)`` with k
+    neighbours and ``|sites|`` the lattice sites within ``R + |a|``.  It is
+    not proved to converge: three phases can chase each other around (each
+    ahead of the next), and a boundary both of whose sides are blocked stays.
+    """
 
     name = "ch3-scalable-plus"
     Options = PlusOptions
