@@ -265,6 +265,14 @@ def _hull_holds_any(group: np.ndarray, others: np.ndarray, eps: float) -> bool:
     return bool(np.any((height <= eps) & (t >= -eps) & (t <= span + eps)))
 
 
+def _membership(refs: list[np.ndarray], n: int) -> np.ndarray:
+    """``(len(refs), n)`` bool: which local indices each reference holds."""
+    table = np.zeros((len(refs), n), dtype=bool)
+    for r, m in enumerate(refs):
+        table[r, m] = True
+    return table
+
+
 def _energy(x: np.ndarray, d: np.ndarray) -> float:
     """(3.17) residue energy over ordered pairs: ``2 p sum |r - mean r|^2``, ``r = x - d``."""
     r = x - d
@@ -536,14 +544,20 @@ class ScalableMapper:
         return out
 
     def _canonical_reference(
-        self, pts: np.ndarray, refs: list[np.ndarray], members: np.ndarray
+        self,
+        pts: np.ndarray,
+        refs: list[np.ndarray],
+        members: np.ndarray,
+        table: np.ndarray | None = None,
     ) -> int | None:
         """The reference serving ``members``: the largest containing them, then by geometry.
 
         Every member sees the same maximal cliques containing the members, so
         every member picks the same one.
         """
-        cands = [r for r, m in enumerate(refs) if np.all(np.isin(members, m))]
+        if table is None:
+            table = _membership(refs, pts.shape[0])
+        cands = np.flatnonzero(np.all(table[:, members], axis=1)).tolist()
         if not cands:
             return None
         centre = pts[members].mean(axis=0)
@@ -571,8 +585,9 @@ class ScalableMapper:
         n = pts.shape[0]
         all_own = self._all_own(pts, adj)
         serve: dict[int, list[int]] = {}
+        table = _membership(refs, n)
         for j in range(1, n):
-            r = self._canonical_reference(pts, refs, np.array([0, j]))
+            r = self._canonical_reference(pts, refs, np.array([0, j]), table)
             if r is not None and refs[r].size >= 3:
                 serve.setdefault(r, []).append(j)
         needs = {r: np.array([0, *js], dtype=np.intp) for r, js in serve.items()}
@@ -644,8 +659,9 @@ class ScalableMapper:
         fallbacks = 0
         all_own = self._all_own(pts, adj) if own.shape[0] else None
         serve: dict[int, list[int]] = {}  # which reference serves each own triple
+        table = _membership(refs, pts.shape[0])
         for t, tri in enumerate(own):
-            serve.setdefault(self._canonical_reference(pts, refs, tri), []).append(t)
+            serve.setdefault(self._canonical_reference(pts, refs, tri, table), []).append(t)
         needs = {r: own[tris].ravel() for r, tris in serve.items()}
         maps_of = self._grow_references(pts, refs, needs, all_own)
         for r, tris in sorted(serve.items()):
