@@ -663,8 +663,11 @@ class Simulation:
             if self._arriving.size:
                 trig = np.setdiff1d(trig, self._arriving)
             changed: list[int] = []
+            # the order of decisions matters only where a decision is a claim others
+            # hear within the step; brains without claims take the batch path
+            seq_g = seq and g.brain.claims is not None
             if trig.size:
-                if seq:
+                if seq_g:
                     trig = self._rng_order.permutation(trig)
                     decisions = None
                 else:
@@ -679,7 +682,7 @@ class Simulation:
                     if dec.event != "none":
                         changed.append(i)
                     if dec.point is not None and dec.point != claims[i]:
-                        if seq:
+                        if seq_g:
                             rec.event(k, int(uid[i]), "remap", int(claims[i]), dec.point)
                             claims[i] = dec.point
                             if self.uses_comms:

@@ -354,8 +354,8 @@ def reproduce(
         f"other ends of its control edges) at t_s; '-' means t_s was not reached in {t_max:g} s.",
         "",
         "| run | thesis t_s (s) | thesis neighbours | "
-        "ours: variant | t_s (s) | lattice defects | neighbours |",
-        "|---|---|---|---|---|---|---|",
+        "ours: variant | t_s (s) | lattice defects | path ratio | neighbours |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for k in range(runs):
         th = THESIS["table_3_1"][k] if k < len(THESIS["table_3_1"]) else None
@@ -369,7 +369,9 @@ def reproduce(
             md.append(
                 "| "
                 + " | ".join(
-                    lead + [p, _fmt(r["t_s"]), _fmt(r["lattice_defects"]), _sets(r["neighbours"])]
+                    lead
+                    + [p, _fmt(r["t_s"]), _fmt(r["lattice_defects"]), _fmt(r["path_ratio"])]
+                    + [_sets(r["neighbours"])]
                 )
                 + " |"
             )
@@ -387,6 +389,25 @@ def reproduce(
             )
         else:
             md.append(f"{p}: t_s reached in 0/{runs} runs.")
+    md += [
+        "",
+        "Edge agreement at the stop (all runs of a variant, summed): an edge i -> j is",
+        "opposed when j's edge to i wants exactly the opposite displacement, conflicting",
+        "when it wants another, one-sided when j has no edge to i.",
+        "",
+        "| variant | edges | opposed | conflicting | one-sided |",
+        "|---|---|---|---|---|",
+    ]
+    for p in VARIANTS:
+        agg = {"edges": 0, "opposed": 0, "conflicting": 0, "one_sided": 0}
+        for r in table:
+            if r["protocol"] == p:
+                for k in agg:
+                    agg[k] += r["edge_agreement"][k]
+        md.append(
+            f"| {p} | {agg['edges']} | {agg['opposed']} | {agg['conflicting']} | "
+            f"{agg['one_sided']} |"
+        )
     (out / "table_3_1.md").write_text("\n".join(md) + "\n")
     written.append(out / "table_3_1.md")
 

@@ -1,0 +1,121 @@
+"""Large Chapter 3 teams: success rate over seeds, and a figure of the final patch.
+
+Each run is ``experiments.ch3.random_scenario(n, protocol, seed=k)``: a random
+connected start at the density of the 9-robot case (one robot per about
+178 m^2), R = 21 m, the lattice of (3.26), tau = 0.01 s, stop rule
+``converged`` (every sensed link within 0.5 m of Upsilon, connected, no shared
+site, at rest) or ``t_max``.  Seeds are ``0..k-1``.  For each size the script
+prints one markdown row (success, median time to convergence, final lattice
+defects, connectivity, path ratio, minimum separation, wall time) and saves
+``ch3_patch_<n>.png`` (final positions of seed 0 with the free sites of the
+fitted lattice next to them) in ``--out``.
+
+Usage::
+
+    python benchmarks/study_ch3_scale.py --sizes 100 1000 --seeds 20 --t-max 60
+    python benchmarks/study_ch3_scale.py --sizes 10000 --seeds 1 --t-max 60
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from swarmshaper.experiments.ch3 import random_scenario
+from swarmshaper.runner import run
+
+
+def _one(args: tuple[int, str, int, float, bool]) -> dict:
+    n, protocol, seed, t_max, keep = args
+    t0 = time.perf_counter()
+    res = run(random_scenario(n, protocol, seed=seed, t_max=t_max))
+    m = res.metrics
+    row = {
+        k: m.get(k)
+        for k in (
+            "converged",
+            "t_converged",
+            "lattice_defects",
+            "connected_throughout",
+            "path_ratio",
+            "min_pair_distance",
+            "sim_time",
+            "formation_error",
+            "shape_error",
+        )
+    }
+    row["wall_s"] = time.perf_counter() - t0
+    if keep:
+        last = res.recording.positions[-1]
+        row["final"] = last[~np.isnan(last[:, 0])]
+    return row
+
+
+def _med(v: list) -> str:
+    v = [x for x in v if x is not None]
+    return f"{np.median(v):.2f}" if v else "-"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[100, 1000])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--t-max", type=float, default=60.0)
+    ap.add_argument("--protocol", default="ch3-scalable-plus")
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--out", type=Path, default=Path("out/ch3-scale"))
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+
+    print(
+        f"python {platform.python_version()}, numpy {np.__version__}, {os.cpu_count()} cores; "
+        f"{args.protocol}, t_max {args.t_max:g} s, seeds 0..{args.seeds - 1}"
+    )
+    print()
+    print(
+        "| n | converged | median t_conv (s) | median final defects (%) | connected throughout "
+        "| median path ratio | min separation (m) | median wall (s) |"
+    )
+    print("|---:|---|---:|---:|---|---:|---:|---:|")
+    from swarmshaper.analysis.ch3_plots import plot_lattice_formation
+    from swarmshaper.analysis.plots import _plt
+    from swarmshaper.formations.scalable import ScalableFormation
+
+    for n in args.sizes:
+        jobs = [(n, args.protocol, k, args.t_max, k == 0) for k in range(args.seeds)]
+        workers = 1 if n >= 5000 else args.workers
+        with ProcessPoolExecutor(workers) as ex:
+            rows = list(ex.map(_one, jobs))
+        ok = [r for r in rows if r["converged"]]
+        defects = [100.0 * r["lattice_defects"] / n for r in rows]
+        print(
+            f"| {n} | {len(ok)}/{len(rows)} | {_med([r['t_converged'] for r in ok])} | "
+            f"{_med(defects)} | {sum(bool(r['connected_throughout']) for r in rows)}/{len(rows)} | "
+            f"{_med([r['path_ratio'] for r in rows])} | "
+            f"{min(r['min_pair_distance'] for r in rows):.2f} | "
+            f"{_med([r['wall_s'] for r in rows])} |",
+            flush=True,
+        )
+        plt = _plt()
+        fig, ax = plt.subplots(figsize=(7, 7))
+        r0 = rows[0]
+        state = "converged" if r0["converged"] else f"{r0['lattice_defects']} defects"
+        plot_lattice_formation(
+            r0["final"],
+            ScalableFormation.thesis_3_26(),
+            ax,
+            labels=False,
+            title=f"{n} robots, {args.protocol}, seed 0, t = {r0['sim_time']:.1f} s: {state}",
+        )
+        fig.savefig(args.out / f"ch3_patch_{n}.png", dpi=120)
+        plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
