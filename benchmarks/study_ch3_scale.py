@@ -90,8 +90,10 @@ def main() -> None:
     for n in args.sizes:
         jobs = [(n, args.protocol, k, args.t_max, k == 0) for k in range(args.seeds)]
         workers = 1 if n >= 5000 else args.workers
+        from tqdm import tqdm
+
         with ProcessPoolExecutor(workers) as ex:
-            rows = list(ex.map(_one, jobs))
+            rows = list(tqdm(ex.map(_one, jobs), total=len(jobs), desc=f"n={n}", unit="run"))
         ok = [r for r in rows if r["converged"]]
         defects = [100.0 * r["lattice_defects"] / n for r in rows]
         print(

@@ -98,6 +98,16 @@ def test_brain_views_hold_no_global_data():
     np.testing.assert_allclose(c, np.rint(c), atol=1e-9)
 
 
+def test_section_3_6_converges_under_the_best_variant():
+    """The 9-robot case of Section 3.6 converges in at least 18 of 20 seeds."""
+    ok = 0
+    for seed in range(20):
+        m = run(ch3.thesis_scenario("ch3-scalable-plus", seed=seed, rule="converged")).metrics
+        ok += bool(m["converged"])
+        assert m["connected_throughout"]
+    assert ok >= 18
+
+
 def test_faithful_protocol_reaches_the_thesis_stop():
     m = run(ch3.thesis_scenario("ch3-scalable", seed=1)).metrics
     assert m["t_s"] is not None and m["t_s"] < 30.0
@@ -143,3 +153,21 @@ def test_reproduce_small(tmp_path):
 
     s = json.loads((tmp_path / "summary.json").read_text())
     assert len(s["table_3_1"]) == 2 and len(s["teams"]) == 2
+
+
+def test_repaired_connected_start_is_connected_uniform_and_seeded():
+    from swarmshaper.formations import repaired_connected_points
+    from swarmshaper.formations.random import is_connected
+
+    # 3000 points at the Chapter 3 density: a whole uniform draw is seldom connected
+    kw = {"region": ch3.region_for(3000), "connect_range": R}
+    a = repaired_connected_points(3000, rng=np.random.default_rng(4), **kw)
+    b = repaired_connected_points(3000, rng=np.random.default_rng(4), **kw)
+    np.testing.assert_array_equal(a, b)
+    assert is_connected(a, R)
+    assert np.all(np.abs(a) <= kw["region"] / 2)
+    # nearly uniform: each quadrant holds about a quarter
+    quads = np.bincount((a[:, 0] > 0) * 2 + (a[:, 1] > 0), minlength=4)
+    assert np.all(np.abs(quads - 750) < 120)
+    sc = ch3.random_scenario(1000)
+    assert sc.init == "random-connected" and ch3.random_scenario(5000).init.endswith("repair")

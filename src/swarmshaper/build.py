@@ -39,7 +39,12 @@ def start_positions(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
     """The scenario's explicit start, or a random start connected under R."""
     if scenario.start is not None:
         return np.array(scenario.start, dtype=float)
-    return fm.random_connected_points(
+    draw = (
+        fm.repaired_connected_points
+        if scenario.init == "random-connected-repair"
+        else fm.random_connected_points
+    )
+    return draw(
         scenario.n_robots,
         region=scenario.region,
         connect_range=scenario.sensing.range,

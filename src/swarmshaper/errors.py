@@ -70,6 +70,9 @@ class InputError(ValueError):
         self.file = file
         super().__init__(self.line())
 
+    def __reduce__(self):  # picklable across worker processes
+        return (type(self), (self.field, self.problem, self.file))
+
     def line(self) -> str:
         """The single line shown to the user (control characters escaped, long parts elided)."""
         where = f"{one_line(self.file, _PART_CHARS)}: " if self.file else ""

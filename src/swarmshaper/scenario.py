@@ -99,7 +99,7 @@ _LATTICE_KEYS = ("lattice", "a", "b", "delta_upsilon")
 
 class RobotsModel(StrictModel):
     count: int | None = Field(None, ge=1)
-    init: Literal["random-connected", "positions"] | None = None
+    init: Literal["random-connected", "random-connected-repair", "positions"] | None = None
     positions: list[Point] | None = None
     region: Length = 40.0
     min_spacing: Gap = 0.0
@@ -279,6 +279,7 @@ class Scenario:
     stop: StopParams
     protocol_options: Any
     control_range: float = 18.0
+    init: str = "random-connected"
     lattice: Any = None
     dynamics: PluginSpec = PluginSpec("single-integrator", None)
     adapter: PluginSpec | None = None
@@ -680,7 +681,7 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
             )
         _check_coords(start, "robots.positions")
     elif r.positions is not None:
-        raise InputError("robots.positions", "given but robots.init is 'random-connected'")
+        raise InputError("robots.positions", f"given but robots.init is '{init}'")
     points = None
     if r.points is not None:
         points = np.asarray(r.points, dtype=np.int64)
@@ -716,6 +717,7 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
         region=r.region,
         min_spacing=r.min_spacing,
         max_tries=r.max_tries,
+        init=init,
         sensing=SensingParams(m.sensing.range, m.sensing.noise_std),
         comms=CommsParams(m.comms.range, m.comms.loss, m.comms.delay),
         engine=EngineParams(

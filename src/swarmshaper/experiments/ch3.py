@@ -64,7 +64,12 @@ def _base(protocol: str, n: int, seed: int, t_max: float, rule: str) -> dict[str
         "sensing": {"range": THESIS["sensing_range"]},
         "control": {"tau": TAU},
         "formation": {"lattice": "thesis-3-26"},
-        "robots": {"count": n, "init": "random-connected", "region": region_for(n)},
+        # a whole uniform set of thousands of robots is almost never connected: repair it
+        "robots": {
+            "count": n,
+            "init": "random-connected" if n <= 2000 else "random-connected-repair",
+            "region": region_for(n),
+        },
         "stop": {"rule": rule, "t_max": t_max, "tolerance": 0.5},
     }
 
@@ -460,8 +465,9 @@ def reproduce(
         "shared site) holds again after the event, before the next event or t_max.",
         "",
         "| run | every event re-converged | last event re-converged | "
-        "converged at the end | median time after the last event (s) | connected throughout |",
-        "|---|---|---|---|---|---|",
+        "converged at the end | median time after the last event (s) | connected throughout "
+        "| re-converged, of the runs that stayed connected |",
+        "|---|---|---|---|---|---|---|",
     ]
     for kind in ("growth", "failure"):
         sel = [r for r in teams if r["kind"] == kind]
@@ -470,7 +476,9 @@ def reproduce(
             f"{sum(r['reconverged_last'] for r in sel)}/{len(sel)} | "
             f"{sum(bool(r['converged']) for r in sel)}/{len(sel)} | "
             f"{_fmt(_median([r['after_s'][-1] for r in sel if r['after_s']]))} | "
-            f"{sum(bool(r['connected_throughout']) for r in sel)}/{len(sel)} |"
+            f"{sum(bool(r['connected_throughout']) for r in sel)}/{len(sel)} | "
+            f"{sum(r['reconverged_last'] for r in sel if r['connected_throughout'])}/"
+            f"{sum(bool(r['connected_throughout']) for r in sel)} |"
         )
     (out / "teams.md").write_text("\n".join(md) + "\n")
     written.append(out / "teams.md")

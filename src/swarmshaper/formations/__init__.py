@@ -11,6 +11,7 @@ from swarmshaper.formations.random import (
     is_connected,
     random_connected_points,
     random_formation,
+    repaired_connected_points,
 )
 from swarmshaper.formations.rings import ring
 from swarmshaper.formations.validate import validate_formation
@@ -22,6 +23,7 @@ __all__ = [
     "ink_pixel_centres",
     "is_connected",
     "random_connected_points",
+    "repaired_connected_points",
     "random_formation",
     "ring",
     "square_lattice",

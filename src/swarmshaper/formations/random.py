@@ -40,6 +40,7 @@ survive the rounding of later arithmetic such as centring.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -60,6 +61,7 @@ __all__ = [
     "is_connected",
     "random_connected_points",
     "random_formation",
+    "repaired_connected_points",
 ]
 
 _MARGIN = 1e-9
@@ -156,6 +158,42 @@ def _dart_throw(n: int, half: float, thr: float, rng: np.random.Generator) -> np
     return pts
 
 
+def _repair(
+    pts: np.ndarray,
+    half: float,
+    thr: float,
+    connect_range: float,
+    rng: np.random.Generator,
+    rounds: int,
+    field: str,
+) -> np.ndarray:
+    """Redraw the points outside the largest component until the set is connected."""
+    n = len(pts)
+    for _ in range(rounds):
+        if n <= 1:
+            return pts
+        pairs = cKDTree(pts).query_pairs(r=connect_range, output_type="ndarray")
+        ones = np.ones(len(pairs), dtype=np.int8)
+        graph = coo_matrix((ones, (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+        n_comp, label = connected_components(graph, directed=False)
+        if n_comp == 1:
+            return pts
+        big = np.argmax(np.bincount(label))
+        kept = cKDTree(pts[label == big])
+        for i in np.flatnonzero(label != big).tolist():
+            for _try in range(1000):
+                c = rng.uniform(-half, half, size=2)
+                if thr == 0.0 or kept.query(c, k=1)[0] >= thr:
+                    break
+            pts[i] = c
+    raise InputError(
+        field,
+        f"could not repair {n} points into a set connected under range {fmt(connect_range)} in "
+        f"the region of side {fmt(2 * half)} within {rounds} rounds; enlarge the range or "
+        "shrink the region",
+    )
+
+
 def random_connected_points(
     n: int,
     *,
@@ -165,10 +203,18 @@ def random_connected_points(
     min_spacing: float = 0.0,
     max_tries: int = 1000,
     field: str = "robots.region",
+    repair: bool = False,
 ) -> np.ndarray:
     """Uniform random points in a square whose disk graph is connected.
 
-    See the module docstring for the sampling method.
+    See the module docstring for the sampling method.  With ``repair``
+    (``robots.init = "random-connected-repair"``, for large teams: a whole
+    uniform set of 10,000 points at the Chapter 3 density is almost never
+    connected, a few points being isolated), one set is drawn and then,
+    round after round, the points outside its largest component are drawn
+    again uniformly (each at least ``min_spacing`` from the points kept)
+    until the set is connected; ``max_tries`` bounds the rounds.  The result
+    is nearly uniform: the redrawn points are a small fraction.
 
     Parameters
     ----------
@@ -212,6 +258,8 @@ def random_connected_points(
     failures = 0
     for _ in range(max_tries):
         pts = _dart_throw(n, half, thr, rng)
+        if repair and pts is not None:
+            return _repair(pts, half, thr, connect_range, rng, max_tries, field)
         if pts is None:
             failures += 1
             if failures >= _DART_FAILURES:
@@ -229,6 +277,11 @@ def random_connected_points(
         f"could not draw {n} points connected under range {fmt(connect_range)} in the region "
         f"of side {fmt(region)} within {max_tries} tries; enlarge the range or shrink the region",
     )
+
+
+def repaired_connected_points(n: int, **kwargs: Any) -> np.ndarray:
+    """:func:`random_connected_points` with ``repair=True`` (large teams)."""
+    return random_connected_points(n, repair=True, **kwargs)
 
 
 def grow_connected_points(
