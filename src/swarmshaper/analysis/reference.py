@@ -354,6 +354,19 @@ def _initial_offsets(
     return offsets
 
 
+def _translation_step(
+    s: np.ndarray, f: np.ndarray, a: np.ndarray, c: np.ndarray, squared: bool
+) -> tuple[np.ndarray, float]:
+    """The best translation for assignment ``a`` and its cost (one half-round of the
+    alternation): the mean residual (squared costs) or the geometric median."""
+    resid = s - f[a]
+    if squared:
+        c = resid.mean(axis=0)
+        return c, float(((resid - c) ** 2).sum())
+    c = geometric_median(resid, init=c)
+    return c, float(np.sqrt(((resid - c) ** 2).sum(axis=1)).sum())
+
+
 def _alternate(
     s: np.ndarray,
     f: np.ndarray,
@@ -381,13 +394,7 @@ def _alternate(
             if key in seen:
                 break  # this assignment was already followed to its end
             seen.add(key)
-            resid = s - f[a]
-            if squared:
-                c = resid.mean(axis=0)
-                cost = float(((resid - c) ** 2).sum())
-            else:
-                c = geometric_median(resid, init=c)
-                cost = float(np.sqrt(((resid - c) ** 2).sum(axis=1)).sum())
+            c, cost = _translation_step(s, f, a, c, squared)
             if cost < best_cost:
                 best_a, best_c, best_cost = a, c, cost
             if cost == 0.0 or (math.isfinite(prev) and prev - cost <= tol * prev):
@@ -823,13 +830,7 @@ def _alternate_sparse(
             if key in seen:
                 break  # this assignment was already followed to its end
             seen.add(key)
-            resid = s - f[a]
-            if squared:
-                c = resid.mean(axis=0)
-                cost = float(((resid - c) ** 2).sum())
-            else:
-                c = geometric_median(resid, init=c)
-                cost = float(np.sqrt(((resid - c) ** 2).sum(axis=1)).sum())
+            c, cost = _translation_step(s, f, a, c, squared)
             if cost < best_cost:
                 best_a, best_c, best_cost = a, c, cost
             if cost == 0.0 or (math.isfinite(prev) and prev - cost <= tol * prev):

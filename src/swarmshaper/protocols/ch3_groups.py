@@ -80,6 +80,7 @@ from swarmshaper.formations.scalable import (
     Compactness,
     is_exclusive,
 )
+from swarmshaper.formations.scalable import _points as _array
 from swarmshaper.protocols.ch4_groups import local_points, mutual_neighbour_groups
 
 __all__ = [
@@ -100,21 +101,6 @@ __all__ = [
 _RANGE_SLACK = 1e-9
 #: Most members a group may have in :func:`best_group_mapping` (it tries p! orders).
 _MAX_MAPPED = 6
-
-
-def _array(value: object, field: str) -> np.ndarray:
-    """``value`` as a finite float ``(n, 2)`` array, or :class:`InputError`."""
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(field, "must be an array of [x, y] rows") from None
-    if arr.size == 0:
-        return np.zeros((0, 2))
-    if arr.ndim != 2 or arr.shape[1] != 2:
-        raise InputError(field, f"must have shape (n, 2), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(field, "must be finite")
-    return arr
 
 
 def _local_view(
