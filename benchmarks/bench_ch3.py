@@ -10,9 +10,11 @@ For each team size n (random connected start at the Section 3.6 density,
   t_max;
 * the protocol's cost per activation: the wall time of the brain's decision
   phase (``decide_batch``) divided by the activations (every robot every
-  step), and the mean time of one protocol run (a robot whose neighbour set
-  changed, or a stalled robot's grain repair) at a fixed neighbourhood size
-  ``k`` (``--k``, default 6).  The local work must not grow with n.
+  step), and the mean time of one call of each kind of local work at a fixed
+  neighbourhood size ``k`` (``--k``, default 6): Protocol 3.5.1
+  (``ScalableMapper.edge_plan``, run when a robot's neighbour set changed)
+  and the grain rule (``GrainRule.plan``).  The local work must not grow
+  with n.
 
 Usage::
 
@@ -25,6 +27,7 @@ Prints a markdown table.  Run one benchmark at a time (single core).
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from collections import defaultdict
 
@@ -35,11 +38,14 @@ from swarmshaper.experiments.ch3 import random_scenario, thesis_scenario
 
 
 def _instrument(brain) -> dict:
-    """Wrap the brain's decision phase and its protocol runs with timers."""
+    """Wrap the brain's decision phase and its two kinds of local work with timers.
+
+    The kinds are timed where they are pure functions of one robot's sensed
+    displacements (``d``, ``(k, 2)``): Protocol 3.5.1 (``mapper.edge_plan``)
+    and the grain rule (``grain.plan``), each per neighbourhood size k.
+    """
     stats = {"batch_s": 0.0, "rows": 0, "runs": defaultdict(lambda: [0, 0.0])}
     batch0 = brain.decide_batch
-    run0 = brain._run
-    stalled0 = getattr(brain, "_stalled", None)
 
     def decide_batch(batch, rows, memories, workspace):
         t = time.perf_counter()
@@ -48,11 +54,11 @@ def _instrument(brain) -> dict:
         stats["rows"] += int(rows.size)
         return out
 
-    def timed(fn):
-        def wrapper(view, memory, key):
+    def timed(fn, kind):
+        def wrapper(d):
             t = time.perf_counter()
-            out = fn(view, memory, key)
-            cell = stats["runs"][view.k]
+            out = fn(d)
+            cell = stats["runs"][(kind, len(d))]
             cell[0] += 1
             cell[1] += time.perf_counter() - t
             return out
@@ -60,9 +66,9 @@ def _instrument(brain) -> dict:
         return wrapper
 
     brain.decide_batch = decide_batch
-    brain._run = timed(run0)
-    if stalled0 is not None:
-        brain._stalled = timed(stalled0)
+    brain.mapper.edge_plan = timed(brain.mapper.edge_plan, "protocol")
+    if getattr(brain, "grain", None) is not None:
+        brain.grain.plan = timed(brain.grain.plan, "grain")
     return stats
 
 
@@ -72,14 +78,7 @@ def bench_one(n: int, seed: int, t_max: float, k_fixed: int, options: dict | Non
             "ch3-scalable-plus", seed=seed, t_max=t_max, rule="converged", options=options
         )
     else:
-        sc = random_scenario(n, seed=seed, t_max=t_max)
-        if options:
-            from swarmshaper.experiments.ch3 import _base
-            from swarmshaper.scenario import scenario_from_dict
-
-            data = _base("ch3-scalable-plus", n, seed, t_max, "converged")
-            data["protocol_options"] = dict(options)
-            sc = scenario_from_dict(data)
+        sc = random_scenario(n, seed=seed, t_max=t_max, options=options)
     sim = Simulation.from_scenario(sc)
     t0 = time.perf_counter()
     sim.reset()
@@ -96,9 +95,12 @@ def bench_one(n: int, seed: int, t_max: float, k_fixed: int, options: dict | Non
     wall = time.perf_counter() - t1
     m = sim.measures()
     runs = stats["runs"]
-    nk, tk = runs.get(k_fixed, [0, 0.0])
     total_runs = sum(c[0] for c in runs.values())
     total_run_s = sum(c[1] for c in runs.values())
+    per_k = {}
+    for kind in ("protocol", "grain"):
+        nk, tk = runs.get((kind, k_fixed), [0, 0.0])
+        per_k[kind] = (1e6 * tk / nk if nk else float("nan"), nk)
     return {
         "n": n,
         "seed": seed,
@@ -115,8 +117,10 @@ def bench_one(n: int, seed: int, t_max: float, k_fixed: int, options: dict | Non
         "us_per_activation": 1e6 * stats["batch_s"] / max(stats["rows"], 1),
         "runs": total_runs,
         "us_per_run": 1e6 * total_run_s / max(total_runs, 1),
-        "us_per_run_k": 1e6 * tk / nk if nk else float("nan"),
-        "runs_k": nk,
+        "us_protocol_k": per_k["protocol"][0],
+        "protocol_k": per_k["protocol"][1],
+        "us_grain_k": per_k["grain"][0],
+        "grain_k": per_k["grain"][1],
     }
 
 
@@ -137,12 +141,18 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument(
         "--grain", choices=["majority", "off"], default=None, help="ch3-scalable-plus grain option"
     )
+    ap.add_argument(
+        "--options", type=json.loads, default={}, help="ch3-scalable-plus options, JSON"
+    )
     args = ap.parse_args(argv)
-    options = {"grain": args.grain} if args.grain else None
+    options = dict(args.options)
+    if args.grain:
+        options["grain"] = args.grain
+    options = options or None
     head = (
         "| n | seed | wall s / sim s | us / robot-step | converged at (s) | defects | "
-        "connected | us / activation | runs | us / run | us / run at k="
-        f"{args.k} |"
+        f"connected | us / activation | runs | us / run | us / 3.5.1 run at k={args.k} | "
+        f"us / grain run at k={args.k} |"
     )
     print(head)
     print("|" + "---|" * (head.count("|") - 1))
@@ -157,7 +167,8 @@ def main(argv: list[str] | None = None) -> None:
                 f"{conv} | {r['defects']} ({100 * r['defects'] / n:.1f}%) | "
                 f"{'yes' if r['connected_throughout'] else ('end' if r['connected'] else 'no')} | "
                 f"{_fmt(r['us_per_activation'], 2)} | {r['runs']} | {_fmt(r['us_per_run'], 0)} | "
-                f"{_fmt(r['us_per_run_k'], 0)} ({r['runs_k']}) |",
+                f"{_fmt(r['us_protocol_k'], 0)} ({r['protocol_k']}) | "
+                f"{_fmt(r['us_grain_k'], 0)} ({r['grain_k']}) |",
                 flush=True,
             )
     by_n: dict[int, list[dict]] = defaultdict(list)

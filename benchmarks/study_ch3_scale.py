@@ -14,11 +14,13 @@ Usage::
 
     python benchmarks/study_ch3_scale.py --sizes 100 1000 --seeds 20 --t-max 60
     python benchmarks/study_ch3_scale.py --sizes 10000 --seeds 1 --t-max 60
+    python benchmarks/study_ch3_scale.py --sizes 100 --options '{"min_interval": 0.1}'
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import time
@@ -31,10 +33,31 @@ from swarmshaper.experiments.ch3 import random_scenario
 from swarmshaper.runner import run
 
 
-def _one(args: tuple[int, str, int, float, bool]) -> dict:
-    n, protocol, seed, t_max, keep = args
+def _one(args: tuple[int, str, int, float, bool, dict]) -> dict:
+    n, protocol, seed, t_max, keep, options = args
     t0 = time.perf_counter()
-    res = run(random_scenario(n, protocol, seed=seed, t_max=t_max))
+    progress = None
+    if n >= 5000:  # one long run: a bar over its simulated seconds
+        from tqdm import tqdm
+
+        bar = tqdm(total=round(t_max, 2), desc=f"n={n} seed {seed}", unit="sim s")
+
+        def progress(phase: str, done: float, total: float) -> None:
+            if phase == "run":
+                bar.n = round(min(done, total), 2)
+                bar.refresh()
+
+    res = run(
+        random_scenario(
+            n,
+            protocol,
+            seed=seed,
+            t_max=t_max,
+            options=options,
+            record_every=50 if n >= 5000 else 0,  # a recording of 10,000 robots per step is 1 GB
+        ),
+        progress=progress,
+    )
     m = res.metrics
     row = {
         k: m.get(k)
@@ -68,6 +91,9 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--t-max", type=float, default=60.0)
     ap.add_argument("--protocol", default="ch3-scalable-plus")
+    ap.add_argument(
+        "--options", type=json.loads, default={}, help="protocol options, JSON (e.g. '{}')"
+    )
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--out", type=Path, default=Path("out/ch3-scale"))
     args = ap.parse_args()
@@ -75,7 +101,8 @@ def main() -> None:
 
     print(
         f"python {platform.python_version()}, numpy {np.__version__}, {os.cpu_count()} cores; "
-        f"{args.protocol}, t_max {args.t_max:g} s, seeds 0..{args.seeds - 1}"
+        f"{args.protocol} {json.dumps(args.options)}, t_max {args.t_max:g} s, "
+        f"seeds 0..{args.seeds - 1}"
     )
     print()
     print(
@@ -88,7 +115,7 @@ def main() -> None:
     from swarmshaper.formations.scalable import ScalableFormation
 
     for n in args.sizes:
-        jobs = [(n, args.protocol, k, args.t_max, k == 0) for k in range(args.seeds)]
+        jobs = [(n, args.protocol, k, args.t_max, k == 0, args.options) for k in range(args.seeds)]
         workers = 1 if n >= 5000 else args.workers
         from tqdm import tqdm
 

@@ -150,3 +150,26 @@ def test_control_tau_selects_the_discrete_model():
                 "dynamics": {"model": "discrete", "tau": 0.1},
             }
         )
+
+
+def test_reference_targets_are_distinct_sites_nearest_the_robots():
+    """Robots sharing a site: the nearest keeps it, the other takes the nearest free site."""
+    from swarmshaper.analysis.metrics import _distinct_sites
+
+    basis = np.asarray(TRI.generators, dtype=float)
+    coords = np.array([[0, 0], [1, 0], [1, 0], [0, 1]])
+    t = np.array([0.3, -0.2])
+    sites = coords @ basis + t
+    pos = sites + np.array([[0.0, 0.0], [0.4, 0.0], [0.1, 0.0], [0.0, 0.0]])
+    out = _distinct_sites(pos, coords, basis, t, TRI)
+    assert np.unique(np.round(out, 9), axis=0).shape[0] == 4
+    assert np.allclose(out[[0, 2, 3]], sites[[0, 2, 3]])  # robot 2 is nearer [1, 0]: keeps it
+    # robot 1 got the free site nearest it, checked against every site around
+    box, box_c = TRI.sites_in_box(pos.min(0) - 40.0, pos.max(0) + 40.0, t)
+    held = {tuple(c) for c in coords[[0, 2, 3]].tolist()}
+    free = np.array([tuple(c) not in held for c in box_c.tolist()])
+    best = box[free][np.argmin(np.hypot(*(box[free] - pos[1]).T))]
+    assert np.allclose(out[1], best)
+    # one robot per site: the fitted sites themselves
+    one = coords[[0, 1, 3]]
+    assert np.allclose(_distinct_sites(one @ basis + t, one, basis, t, TRI), one @ basis + t)

@@ -129,3 +129,35 @@ def test_nine_robots_converge_with_grain_repair():
         sim.step()
     m = sim.measures()
     assert m["lattice_converged"] and m["lattice_defects"] == 0
+
+
+@pytest.mark.parametrize("batch", [True, False])
+def test_min_interval_spaces_the_protocol_runs(batch):
+    """With min_interval = 0.05 s (5 samples of tau = 0.01 s) no robot runs the
+    protocol twice within 5 activations, and it runs less often than without."""
+    runs = {}
+    for interval in (0.0, 0.05):
+        sc = thesis_scenario(
+            "ch3-scalable-plus",
+            seed=1,
+            t_max=2.0,
+            rule="t-max",
+            options={"min_interval": interval, "grain": "off"},
+        )
+        sim = Simulation.from_scenario(sc)
+        sim.reset()
+        if not batch:
+            sim._groups[0].brain.decide_batch = lambda *a, **k: None
+        gaps = []
+        last = {}
+        while not sim.done:
+            sim.step()
+            for uid, mem in zip(sim.world.uid.tolist(), sim.world.objects("memory"), strict=True):
+                if mem.last_tick == mem.ticks and mem.ticks > 1:
+                    if uid in last:
+                        gaps.append(mem.ticks - last[uid])
+                    last[uid] = mem.ticks
+        runs[interval] = sum(m.runs for m in sim.world.objects("memory"))
+        if interval > 0:
+            assert gaps and min(gaps) >= 5
+    assert runs[0.05] < runs[0.0]

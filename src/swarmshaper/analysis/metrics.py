@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from swarmshaper.analysis.connectivity import link_connectivity, theorem_2_3_3
 from swarmshaper.analysis.reference import best_fit_assignment, centralised_reference
@@ -122,10 +123,11 @@ def lattice_metrics(
     lattice translate; ``one_to_one`` says no two robots share a site of it.
     The centralised reference is the least total straight-line travel from the
     starts to the sites nearest the final formation (free translation, as for
-    a finite formation); when robots share a site, every site of the fitted
-    lattice in the final formation's bounding box (grown by one cell) is a
-    candidate.  ``final_mapping`` lists each robot's site in lattice
-    coordinates of the formation's generators.
+    a finite formation); when robots share a site, the extra robots of each
+    shared site take the nearest free sites instead (see
+    :func:`_distinct_sites`), so the targets are always ``n`` distinct sites.
+    ``final_mapping`` lists each robot's site in lattice coordinates of the
+    formation's generators.
 
     Returns
     -------
@@ -156,9 +158,7 @@ def lattice_metrics(
     one_to_one = bool(np.unique(coords, axis=0).shape[0] == n)
     targets = sites
     if not one_to_one:
-        cell = float(np.hypot(*basis).max())
-        lo, hi = final_positions.min(axis=0) - cell, final_positions.max(axis=0) + cell
-        targets, _ = lattice_measure.formation.sites_in_box(lo, hi, t)
+        targets = _distinct_sites(final_positions, coords, basis, t, lattice_measure.formation)
     ref = centralised_reference(start, targets)
     ratio = total / ref.total_length if ref.total_length > 0 else None
     defects = int(lattice_measure.lattice_defects)
@@ -184,3 +184,54 @@ def lattice_metrics(
         "lattice_defects": defects,
         "final_mapping": coords.astype(int).tolist(),
     }
+
+
+def _distinct_sites(
+    positions: np.ndarray, coords: np.ndarray, basis: np.ndarray, t: np.ndarray, formation: Any
+) -> np.ndarray:
+    """``(n, 2)`` distinct sites nearest the robots: each robot's fitted site, except
+    that of the robots sharing a site, the one nearest it keeps it and the others
+    (in order of distance to their site) take the nearest site nobody holds.
+
+    A square target set keeps the centralised reference on its fast sparse path
+    (a rectangular set of every site near the formation made it stall for
+    minutes at 10,000 robots).
+    """
+    sites = coords @ basis + t
+    gap = np.hypot(*(positions - sites).T)
+    order = np.lexsort((gap, coords[:, 1], coords[:, 0]))
+    c = coords[order]
+    first = np.ones(len(c), dtype=bool)
+    first[1:] = np.any(c[1:] != c[:-1], axis=1)
+    extra = order[~first]
+    extra = extra[np.argsort(gap[extra], kind="stable")]
+    cell = float(np.hypot(*basis).max())
+    out = sites.copy()
+    held = {tuple(v) for v in coords[order[first]].tolist()}
+    reach = 2.0 * cell
+    while extra.size:
+        lo = positions[extra].min(axis=0) - reach
+        hi = positions[extra].max(axis=0) + reach
+        box, box_c = formation.sites_in_box(lo, hi, t)
+        free = np.array([tuple(v) not in held for v in box_c.tolist()], dtype=bool)
+        box, box_c = box[free], box_c[free]
+        left = []
+        if len(box):
+            tree = cKDTree(box)
+            k = min(32, len(box))
+            _, near = tree.query(positions[extra], k=k)
+            near = np.asarray(near).reshape(len(extra), k)
+            for row, i in enumerate(extra.tolist()):
+                for j in near[row].tolist():
+                    key = tuple(box_c[j].tolist())
+                    if key not in held:
+                        held.add(key)
+                        out[i] = box[j]
+                        break
+                else:
+                    left.append(i)
+        else:
+            left = extra.tolist()
+        extra = np.asarray(left, dtype=np.intp)
+        reach *= 2.0
+    return out

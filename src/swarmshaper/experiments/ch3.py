@@ -103,11 +103,15 @@ def random_scenario(
     t_max: float = 60.0,
     rule: str = "converged",
     record_every: int = 0,
+    options: dict[str, Any] | None = None,
 ) -> Scenario:
-    """``n`` robots from a random connected start at the thesis case's density."""
+    """``n`` robots from a random connected start at the thesis case's density
+    (``options``: the protocol's ``[protocol_options]``)."""
     data = _base(protocol, n, seed, t_max, rule)
     if record_every:
         data["record"] = {"every": record_every}
+    if options:
+        data["protocol_options"] = dict(options)
     return scenario_from_dict(data)
 
 

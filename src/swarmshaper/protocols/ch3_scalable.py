@@ -944,6 +944,9 @@ class Ch3Memory:
     grain_runs: int = 0
     switches: int = 0
     grain_key: int = -1
+    #: the robot's own clock: activations so far, and the one of its last run
+    ticks: int = 0
+    last_tick: int = -(10**9)
 
 
 class Ch3Options(StrictModel):
@@ -962,11 +965,17 @@ class Ch3Options(StrictModel):
         ``"every-step"`` (the thesis: the protocol runs at every sample) or
         ``"neighbours-changed"`` (only when the set of tracked neighbours
         changed since the last run).
+    min_interval
+        With ``"neighbours-changed"``: least time (s, counted on the robot's
+        own clock of activations) between two protocol runs of a robot; a
+        change seen sooner waits for the interval to pass.  0 (the default)
+        runs at every change.
     """
 
     compactness: Literal["empty", "spread"] = "empty"
     step0_triples: Literal["reference", "own"] = "reference"
     trigger: Literal["every-step", "neighbours-changed"] = "every-step"
+    min_interval: NonNegative = 0.0
 
 
 class _Ch3Base(Brain):
@@ -996,6 +1005,8 @@ class _Ch3Base(Brain):
             adjacency=getattr(self.options, "adjacency", "range"),
         )
         self.every_step = self.options.trigger == "every-step"
+        interval = float(self.options.min_interval)
+        self.hold = int(math.ceil(interval / float(context.dt) - 1e-9)) if interval > 0 else 0
 
     def triggered(self, batch: ViewBatch, rng: np.random.Generator) -> np.ndarray:
         # "neighbours-changed" is judged in decide(): only the memory knows the last set
@@ -1023,8 +1034,10 @@ class _Ch3Base(Brain):
 
     def decide(self, view: LocalView, memory: Ch3Memory) -> Decision:
         sig = int(label_signature(view.neighbour_ids)[0])
-        if not self.every_step and memory.runs and sig == memory.signature:
-            return self._quiet(view, memory)
+        memory.ticks += 1
+        if not self.every_step and memory.runs:
+            if sig == memory.signature or memory.ticks - memory.last_tick < self.hold:
+                return self._quiet(view, memory)
         return self._run(view, memory, sig)
 
     def decide_batch(
@@ -1041,13 +1054,15 @@ class _Ch3Base(Brain):
         if self.every_step:
             return None
         sig = label_signature(batch.neighbour_ids, batch.offsets)
-        old = np.fromiter(
-            (memories[i].signature if memories[i].runs else -2 for i in rows.tolist()),
-            dtype=np.int64,
-            count=rows.size,
-        )
+        old = np.empty(rows.size, dtype=np.int64)
+        wait = np.zeros(rows.size, dtype=bool)
+        for idx, i in enumerate(rows.tolist()):
+            m = memories[i]
+            m.ticks += 1
+            old[idx] = m.signature if m.runs else -2
+            wait[idx] = m.runs > 0 and m.ticks - m.last_tick < self.hold
         out = [_NONE] * rows.size
-        moved = sig[rows] != old
+        moved = (sig[rows] != old) & ~wait
         for idx in np.flatnonzero(moved).tolist():
             i = int(rows[idx])
             out[idx] = self._run(batch.view(i), memories[i], int(sig[i]))
@@ -1071,6 +1086,7 @@ class _Ch3Base(Brain):
 
     def _run(self, view: LocalView, memory: Ch3Memory, sig: int) -> Decision:
         memory.runs += 1
+        memory.last_tick = memory.ticks
         memory.seen = np.sort(view.neighbour_ids.astype(np.int64))
         memory.signature = sig
         labels, desired = self.plan_edges(view, memory)
