@@ -36,9 +36,15 @@ def seeds(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
 
 
 def start_positions(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
-    """The scenario's explicit start, or a random start connected under R."""
+    """The scenario's explicit start, or a random start connected under R.
+
+    For a leader-follower team (``[leaders]``) the followers' start only:
+    explicit, or drawn at random (:func:`random_followers`).
+    """
     if scenario.start is not None:
         return np.array(scenario.start, dtype=float)
+    if scenario.leaders is not None:
+        return random_followers(scenario, rng)
     draw = (
         fm.repaired_connected_points
         if scenario.init == "random-connected-repair"
@@ -54,6 +60,50 @@ def start_positions(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
     )
 
 
+def random_followers(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
+    """``(n, 2)`` followers drawn uniformly, no body on another or on a leader.
+
+    Inside ``[arena] bounds`` (bodies whole) when there is an arena, else in the
+    square of side ``robots.region`` centred on the leaders' centroid; bodies
+    keep ``robots.min_spacing`` between them.  Each robot gets
+    ``robots.max_tries`` draws.
+
+    Raises
+    ------
+    InputError
+        When a robot finds no free place.
+    """
+    from swarmshaper.errors import InputError
+
+    r = scenario.robot_radius
+    lead = np.asarray(scenario.leaders, dtype=float)
+    if scenario.arena is not None:
+        xmin, ymin, xmax, ymax = scenario.arena
+        lo, hi = np.array([xmin + r, ymin + r]), np.array([xmax - r, ymax - r])
+    else:
+        c = lead.mean(axis=0)
+        lo, hi = c - scenario.region / 2, c + scenario.region / 2
+    if np.any(hi < lo):
+        raise InputError("robots.radius", "the bodies do not fit in the arena")
+    gap = 2 * r + scenario.min_spacing
+    placed = [p for p in lead]
+    out = []
+    for k in range(scenario.n_robots):
+        for _ in range(scenario.max_tries):
+            p = lo + (hi - lo) * rng.random(2)
+            if all(np.hypot(*(p - q)) >= gap for q in placed):
+                break
+        else:
+            raise InputError(
+                "robots.count",
+                f"robot {k} found no free place in {scenario.max_tries} tries "
+                "(fewer robots, a larger arena or region, or more robots.max_tries)",
+            )
+        placed.append(p)
+        out.append(p)
+    return np.array(out).reshape(-1, 2)
+
+
 def make_brain(scenario: Scenario) -> Brain:
     """The scenario's protocol, constructed as a run constructs it."""
     dynamics = DYNAMICS.get(scenario.dynamics.name)(scenario.dynamics.options)
@@ -63,6 +113,9 @@ def make_brain(scenario: Scenario) -> Brain:
         dt=dynamics.step_period(scenario.engine.dt),
         formation=scenario.formation,
         lattice=scenario.lattice,
+        corners=scenario.corners,
+        radius=scenario.robot_radius,
+        wheel_base=getattr(dynamics.options, "wheel_base", None),
     )
     return PROTOCOLS.get(scenario.protocol)(ctx, scenario.protocol_options)
 
@@ -108,6 +161,16 @@ def build_simulation(
     sensors = [SENSORS.get(name)(None, sc.sensing.range) for name in sc.sensors]
     meta = {"scenario": sc.name, "protocol": sc.protocol, "seed": sc.seed}
     meta.update(overrides.pop("meta", {}))
+    headings = None
+    if isinstance(sc.headings, str):  # "random": drawn with the start
+        headings = start_rng.uniform(-np.pi, np.pi, x0.shape[0])
+    elif sc.headings is not None:
+        headings = np.asarray(sc.headings, dtype=float)
+    if sc.leaders is not None:
+        team = _team(sc, x0, headings, dynamics, brain.context)
+        x0, headings = team.pop("start"), team.pop("headings")
+        overrides["measures"] = [*overrides.get("measures", ()), team.pop("measure")]
+        overrides.update(team)
     return Simulation(
         x0,
         brain,
@@ -127,6 +190,25 @@ def build_simulation(
         stage_factory=lambda name: SAFETY.get(name)(sctx),
         initial_claims=sc.initial_points,
         lattice=sc.lattice,
+        headings=headings,
         meta=meta,
         **overrides,
     )
+
+
+def _team(sc: Scenario, followers: np.ndarray, headings, dynamics, context) -> dict[str, Any]:
+    """Leaders (uids 0..M-1, standing still) and followers (after them) of Chapter 5."""
+    from swarmshaper.measures.leader_follower import LeaderFollowerMeasure
+    from swarmshaper.protocols.ch5_leader_follower import StationaryLeader
+
+    lead = np.asarray(sc.leaders, dtype=float)
+    m = lead.shape[0]
+    h0 = float(getattr(dynamics.options, "initial_heading", 0.0))
+    fh = np.full(followers.shape[0], h0) if headings is None else headings
+    return {
+        "start": np.vstack([lead, followers]),
+        "headings": np.concatenate([np.full(m, h0), fh]),
+        "role": ["leader"] * m + ["follower"] * followers.shape[0],
+        "role_brains": {"leader": StationaryLeader(context)},
+        "measure": LeaderFollowerMeasure(sc.corners, sc.sensing.range, sc.arena),
+    }

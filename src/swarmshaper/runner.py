@@ -52,6 +52,19 @@ JSON_KEYS = (
 )
 
 
+#: the keys a leader-follower run (Chapter 5) adds
+LEADER_FOLLOWER_KEYS = (
+    "collisions",
+    "collision_pairs",
+    "border_violations",
+    "min_separation",
+    "final_displacement_error",
+    "final_angle_error",
+    "t_formation",
+    "follower_uids",
+)
+
+
 @dataclass
 class RunResult:
     """Result of one run.
@@ -165,6 +178,11 @@ def result_of(scenario: Scenario, sim: Any, out: Any = None) -> RunResult:
         converged = bool(
             extra["one_to_one"] and ferr is not None and ferr <= scenario.stop.tolerance
         )
+    elif "leader_follower" in out.measures:  # Chapter 5: cornering the leaders
+        extra = _no_formation_metrics(x["path_lengths"], summ)
+        extra["outcome"] = "cornered" if summ["formation_reached"] else "not-cornered"
+        ferr = None
+        converged = bool(summ["formation_reached"])
     else:  # no formation to reach (a path follower): the goal is the objective
         extra = _no_formation_metrics(x["path_lengths"], summ)
         ferr = None
@@ -205,6 +223,9 @@ def result_of(scenario: Scenario, sim: Any, out: Any = None) -> RunResult:
         "wall_time_s": out.wall_time_s,
     }
     for key in ("min_body_gap", "collision_steps", "reached", "time_to_goal", "recoveries"):
+        if key in summ:
+            metrics[key] = summ[key]
+    for key in LEADER_FOLLOWER_KEYS:
         if key in summ:
             metrics[key] = summ[key]
     if "lattice_defects" in extra:

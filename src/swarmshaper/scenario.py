@@ -91,21 +91,35 @@ class FormationModel(StrictModel):
     b: Point | None = None
     delta_upsilon: list[Annotated[list[Point], Field(min_length=3, max_length=3)]] | None = None
     compactness: Literal["empty", "spread"] = "empty"
+    # leader cornering (Chapter 5): the corner range R and the form of kappa
+    corner_range: Length | None = None
+    desired: Literal["centroid", "per-leader"] | None = None
+    tolerance: Length | None = None
+    angle_tolerance: float | None = Field(None, gt=0, le=math.pi)
 
 
 #: the keys of [formation] that describe a scalable formation
 _LATTICE_KEYS = ("lattice", "a", "b", "delta_upsilon")
+#: the keys of [formation] that describe the leader-cornering objective (Chapter 5)
+_CORNER_KEYS = ("corner_range", "desired", "tolerance", "angle_tolerance")
 
 
 class RobotsModel(StrictModel):
     count: int | None = Field(None, ge=1)
-    init: Literal["random-connected", "random-connected-repair", "positions"] | None = None
+    init: Literal["random-connected", "random-connected-repair", "positions", "random"] | None = (
+        None
+    )
     positions: list[Point] | None = None
     region: Length = 40.0
     min_spacing: Gap = 0.0
     max_tries: int = Field(1000, ge=1, le=100_000)
     radius: Gap = 0.0
     points: list[Annotated[int, Field(ge=0)]] | None = None
+    headings: list[Finite] | Literal["random"] | None = None
+
+
+class LeadersModel(StrictModel):
+    positions: list[Point] = Field(min_length=1)
 
 
 class StopModel(StrictModel):
@@ -164,6 +178,7 @@ class ScenarioModel(StrictModel):
     dynamics: dict[str, Any] = {}
     formation: FormationModel | None = None
     robots: RobotsModel = RobotsModel()
+    leaders: LeadersModel | None = None
     arena: ArenaModel | None = None
     events: list[EventModel] = []
     safety: list[dict[str, Any]] = []
@@ -254,6 +269,14 @@ class Scenario:
         Body radius of every robot (m).
     initial_points
         Each robot's initial map point, or None (brains decide on arrival).
+    leaders
+        ``(M, 2)`` the leaders' positions (Chapter 5), or None.
+    headings
+        ``(n,)`` the robots' initial headings (rad), ``"random"`` (drawn with
+        the start), or None (the dynamics' ``initial_heading``).
+    corners
+        The leader-cornering objective (a
+        :class:`~swarmshaper.protocols.ch5_desired.CornerFormation`), or None.
     arena
         ``(xmin, ymin, xmax, ymax)`` or None.
     sensors
@@ -290,6 +313,9 @@ class Scenario:
     arena: tuple[float, float, float, float] | None = None
     sensors: tuple[str, ...] = ()
     limits: Limits = Limits()
+    leaders: np.ndarray | None = None
+    headings: np.ndarray | str | None = None
+    corners: Any = None
     source: str | None = None
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
     base_dir: str = "."
@@ -629,13 +655,16 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
         getattr(m.formation, k) is not None for k in _LATTICE_KEYS
     )
     objective = getattr(proto_cls, "objective", "none")
+    corners = _corners(m, objective)
     if objective == "lattice" and not scalable:
         raise InputError(
             "formation",
             f"protocol '{m.protocol}' needs a scalable formation: give lattice, a and b, "
             "or delta_upsilon",
         )
-    if scalable:
+    if corners is not None:
+        D = np.empty((0, 2))
+    elif scalable:
         if objective != "lattice":
             raise InputError(
                 "formation", f"protocol '{m.protocol}' takes a finite formation, not a lattice"
@@ -669,7 +698,13 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
                 raise InputError(
                     "formation", f"{e.problem} (Assumption 4.3.1; set formation.perturb = true)"
                 ) from None
-    init = r.init or ("positions" if r.positions is not None else "random-connected")
+    init = r.init or (
+        "positions"
+        if r.positions is not None
+        else ("random" if corners is not None else "random-connected")
+    )
+    if init == "random" and corners is None:
+        raise InputError("robots.init", "'random' is for leader-follower teams ([leaders])")
     start = None
     if init == "positions":
         if r.positions is None:
@@ -707,6 +742,22 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
         raise InputError("sensing.extra", "the borders sensor needs [arena] bounds")
     if not math.isfinite(m.sensing.range):
         raise InputError("sensing.range", "must be finite")
+    leaders = None
+    headings: np.ndarray | str | None = None
+    sensors = tuple(m.sensing.extra)
+    if corners is not None:
+        leaders = _check_team(m, start, arena, safety, n)
+        if arena is not None and "borders" not in sensors:
+            sensors = (*sensors, "borders")
+    if r.headings is not None:
+        if isinstance(r.headings, str):
+            headings = r.headings
+        else:
+            headings = np.asarray(r.headings, dtype=float)
+            if headings.shape[0] != n:
+                raise InputError(
+                    "robots.headings", f"has {headings.shape[0]} entries for {n} robots"
+                )
     return Scenario(
         name=m.name,
         protocol=m.protocol,
@@ -741,12 +792,141 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
         robot_radius=float(r.radius),
         initial_points=points,
         arena=arena,
-        sensors=tuple(m.sensing.extra),
+        sensors=sensors,
         limits=lim,
+        leaders=leaders,
+        headings=headings,
+        corners=corners,
         source=file,
         raw=dict(data),
         base_dir=str(base),
     )
+
+
+def _corners(m: ScenarioModel, objective: str) -> Any:
+    """The Chapter 5 objective of a scenario, or None; refuses keys out of place."""
+    f = m.formation
+    given = [k for k in _CORNER_KEYS if f is not None and getattr(f, k) is not None]
+    if objective != "corners":
+        if given:
+            raise InputError(
+                f"formation.{given[0]}", f"protocol '{m.protocol}' does not corner leaders"
+            )
+        if m.leaders is not None:
+            raise InputError("leaders", f"protocol '{m.protocol}' has no leaders")
+        return None
+    from swarmshaper.protocols.ch5_desired import CornerFormation
+
+    if f is None or f.corner_range is None:
+        raise InputError("formation.corner_range", "required key is missing")
+    others = [
+        k
+        for k in ("points", "shape", "image", "n", "radius", *_LATTICE_KEYS)
+        if getattr(f, k) is not None
+    ]
+    if others:
+        raise InputError(
+            f"formation.{others[0]}", f"protocol '{m.protocol}' takes corner_range, not {others[0]}"
+        )
+    if m.leaders is None:
+        raise InputError("leaders.positions", "required key is missing")
+    if m.robots.radius <= 0:
+        raise InputError(
+            "robots.radius", "must be > 0 (followers are bodies that must not collide)"
+        )
+    if f.corner_range <= 2.0 * m.robots.radius:
+        raise InputError(
+            "formation.corner_range",
+            f"{f.corner_range:g} m leaves no room between a leader and a follower "
+            f"(bodies need {2.0 * m.robots.radius:g} m)",
+        )
+    return CornerFormation(
+        corner_range=float(f.corner_range),
+        form=f.desired or "centroid",
+        tolerance=f.tolerance,
+        angle_tolerance=f.angle_tolerance,
+    )
+
+
+def _check_team(
+    m: ScenarioModel,
+    start: np.ndarray | None,
+    arena: tuple[float, float, float, float] | None,
+    safety: tuple[PluginSpec, ...],
+    n: int,
+) -> np.ndarray:
+    """Leaders, followers and the arena of a Chapter 5 team; returns the leaders."""
+    r = float(m.robots.radius)
+    assert m.leaders is not None
+    lead = np.asarray(m.leaders.positions, dtype=float)
+    _check_coords(lead, "leaders.positions")
+    if m.robots.positions is None and m.robots.count is None:
+        raise InputError("robots.count", "required key is missing")
+    if m.robots.init not in (None, "random", "positions"):
+        raise InputError(
+            "robots.init", "must be 'random' or 'positions' for a leader-follower team"
+        )
+    if m.events:
+        raise InputError("events", "leader-follower teams do not take join or leave events yet")
+    _no_overlap(lead, r, "leaders.positions")
+    _inside(lead, r, arena, "leaders.positions")
+    if start is not None:
+        _no_overlap(start, r, "robots.positions")
+        _inside(start, r, arena, "robots.positions")
+        d = np.hypot(*(start[:, None] - lead[None]).transpose(2, 0, 1))
+        k, j = np.unravel_index(int(np.argmin(d)), d.shape)
+        if d[k, j] < 2 * r:
+            raise InputError(
+                f"robots.positions[{k}]",
+                f"overlaps leader {j} ({d[k, j]:.3g} m apart, bodies need {2 * r:.3g} m)",
+            )
+    for k, spec in enumerate(safety):
+        if spec.name != "heading-cones":
+            continue
+        rng_ = spec.options.range if spec.options.range is not None else 4 * r
+        if rng_ < 2 * r:
+            raise InputError(
+                f"safety[{k}].range",
+                f"{rng_:g} m is below two body radii ({2 * r:g} m): robots would touch "
+                "before they avoid each other",
+            )
+        if rng_ > m.sensing.range:
+            raise InputError(
+                f"safety[{k}].range",
+                f"{rng_:g} m exceeds the sensing range {m.sensing.range:g} m "
+                "(a robot avoids only what it senses)",
+            )
+    return lead
+
+
+def _no_overlap(p: np.ndarray, r: float, field: str) -> None:
+    if p.shape[0] < 2:
+        return
+    d = np.hypot(*(p[:, None] - p[None]).transpose(2, 0, 1))
+    np.fill_diagonal(d, np.inf)
+    i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+    if d[i, j] < 2 * r:
+        raise InputError(
+            f"{field}[{max(i, j)}]",
+            f"overlaps {field.split('.')[0]} {min(i, j)} ({d[i, j]:.3g} m apart, "
+            f"bodies need {2 * r:.3g} m)",
+        )
+
+
+def _inside(
+    p: np.ndarray, r: float, arena: tuple[float, float, float, float] | None, field: str
+) -> None:
+    if arena is None:
+        return
+    xmin, ymin, xmax, ymax = arena
+    out = (p[:, 0] - r < xmin) | (p[:, 0] + r > xmax) | (p[:, 1] - r < ymin) | (p[:, 1] + r > ymax)
+    if out.any():
+        k = int(np.flatnonzero(out)[0])
+        raise InputError(
+            f"{field}[{k}]",
+            f"the body at ({p[k, 0]:g}, {p[k, 1]:g}) of radius {r:g} m is not inside "
+            f"arena.bounds {list(arena)}",
+        )
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -52,6 +52,14 @@ class BrainContext:
         The scalable objective formation of Chapter 3 (a
         :class:`~swarmshaper.formations.scalable.ScalableFormation`: its
         Upsilon, Pi and Delta-Upsilon, which every robot stores), or None.
+    corners
+        The leader-cornering objective of Chapter 5 (a
+        :class:`~swarmshaper.protocols.ch5_desired.CornerFormation`: corner
+        range and desired-position form), or None.
+    radius
+        The robot's own body radius (m), 0 for points.
+    wheel_base
+        The robot's own wheel base (m) for wheeled dynamics, or None.
     """
 
     sensing_range: float
@@ -59,6 +67,9 @@ class BrainContext:
     dt: float = 0.01
     formation: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
     lattice: Any = None
+    corners: Any = None
+    radius: float = 0.0
+    wheel_base: float | None = None
 
 
 @dataclass(frozen=True, slots=True)

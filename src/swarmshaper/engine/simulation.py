@@ -729,8 +729,7 @@ class Simulation:
             kind = g.brain.command
             for s in g.stages:
                 if s.acts_on == kind:
-                    u, hit = s.apply(sub, u, self._rng_safety)
-                    self.interventions[s.name] += int(np.count_nonzero(hit))
+                    u = self._apply_stage(s, sub, u, g.workspace.reports)
             sel = slice(None) if rows is None else rows
             if kind == "velocity":
                 velocity[sel] = u
@@ -739,10 +738,20 @@ class Simulation:
                     u = self.adapter(u, head if rows is None else head[rows])
                     for s in g.stages:
                         if s.acts_on == "wheels":
-                            u, hit = s.apply(sub, u, self._rng_safety)
-                            self.interventions[s.name] += int(np.count_nonzero(hit))
+                            u = self._apply_stage(s, sub, u, g.workspace.reports)
             command[sel] = u
         return velocity, command, reports
+
+    def _apply_stage(
+        self, s: SafetyStage, sub: ViewBatch, u: np.ndarray, reports: dict[str, Any]
+    ) -> np.ndarray:
+        """One safety stage on a group's commands; counts the rows it changed."""
+        if s.reads_reports:
+            u, hit = s.apply(sub, u, self._rng_safety, reports=reports)
+        else:
+            u, hit = s.apply(sub, u, self._rng_safety)
+        self.interventions[s.name] += int(np.count_nonzero(hit))
+        return u
 
     # -- driving and reading -----------------------------------------------------------
     def run(self, progress: Progress | None = None) -> SimulationOutput:

@@ -51,8 +51,9 @@ STOP_RULES: Registry[StopRule] = Registry("stop rule", "stop.rule")
 @STOP_RULES.register("converged")
 def _converged_at_rest(m: Mapping[str, Any], p: StopParams) -> bool:
     """The formation is reached (one-to-one within tolerance for a map; every
-    link in Upsilon, connected, for a lattice) and every robot is at rest."""
-    a = m.get("assignment") or m.get("lattice")
+    link in Upsilon, connected, for a lattice; every follower at its corner
+    for leader-follower teams) and every robot is at rest."""
+    a = m.get("assignment") or m.get("lattice") or m.get("leader_follower")
     return a is not None and a.converged and m["control"].max <= p.rest_speed
 
 

@@ -6,6 +6,7 @@ from swarmshaper.protocols import (  # noqa: F401
     ch2_most_neighbour,
     ch3_scalable,
     ch4_arbitrary,
+    ch5_leader_follower,
     ch6_follow,
 )
 from swarmshaper.protocols.base import (

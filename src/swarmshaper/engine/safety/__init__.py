@@ -59,6 +59,9 @@ class SafetyStage:
     Options: ClassVar[type[StrictModel]] = NoOptions
     #: the command kind the stage filters: ``"velocity"`` or ``"wheels"``
     acts_on: ClassVar[str] = "velocity"
+    #: True: :meth:`apply` also receives ``reports``, what the robots' brain
+    #: reported this step (row-aligned arrays such as each robot's own ``goal``)
+    reads_reports: ClassVar[bool] = False
 
     def __init__(self, context: SafetyContext, options: StrictModel | None = None) -> None:
         self.context = context
@@ -67,10 +70,14 @@ class SafetyStage:
     def apply(
         self, batch: ViewBatch, command: np.ndarray, rng: np.random.Generator
     ) -> tuple[np.ndarray, np.ndarray]:
-        """``(n, 2)`` filtered commands and ``(n,)`` bool: which rows were changed."""
+        """``(n, 2)`` filtered commands and ``(n,)`` bool: which rows were changed.
+
+        Stages with :attr:`reads_reports` are called with a keyword
+        ``reports`` (a dict) as well.
+        """
         raise NotImplementedError
 
 
 SAFETY: Registry[type[SafetyStage]] = Registry("safety stage", "safety.stage")
 
-from swarmshaper.engine.safety import anchor_guard, separation  # noqa: E402, F401
+from swarmshaper.engine.safety import anchor_guard, heading_cones, separation  # noqa: E402, F401

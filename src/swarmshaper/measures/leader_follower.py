@@ -1,0 +1,193 @@
+"""Chapter 5's measures: how well the followers corner the leaders, and safety.
+
+Omniscient: from the true positions it computes each follower's desired
+position kappa by the same (5.1)-(5.3) the follower uses (over the followers
+within the sensing range R, as the follower senses them, without noise), its
+displacement error ``|x_i - kappa_i|`` and its view-angle error (Section 5.7,
+:func:`~swarmshaper.protocols.ch5_desired.view_angle_error`, seen from the
+leader centroid), and, over every robot, body overlaps and border crossings.
+
+Summary keys: ``collisions`` (onsets of a pair of bodies overlapping),
+``collision_pairs`` (distinct pairs that ever overlapped), ``collision_steps``,
+``border_violations`` (onsets of a body crossing a wall), ``min_separation``
+(smallest gap between two bodies, m; negative when they overlapped),
+``final_displacement_error`` and ``final_angle_error`` (per follower, uid
+order), ``t_formation`` (first time every follower was within its tolerance
+of kappa) and ``formation_reached`` (within both tolerances at the end).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from swarmshaper.engine.measure import Frame, Measure
+from swarmshaper.engine.world import World, role_code
+from swarmshaper.protocols.ch5_desired import CornerFormation, desired_point, view_angle_error
+
+__all__ = ["LeaderFollowerMeasure", "corner_errors"]
+
+
+def corner_errors(
+    positions: np.ndarray,
+    roles: np.ndarray,
+    corners: CornerFormation,
+    sensing_range: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each follower's kappa, displacement error and view-angle error.
+
+    Parameters
+    ----------
+    positions
+        ``(n, 2)`` true positions of every robot.
+    roles
+        ``(n,)`` role codes.
+    corners
+        The objective.
+    sensing_range
+        R: a follower uses the followers within R.
+
+    Returns
+    -------
+    tuple
+        ``kappa`` ``(f, 2)``, displacement errors ``(f,)`` and angle errors
+        ``(f,)``, for the followers in row order.
+    """
+    lead = positions[roles == role_code("leader")]
+    fol = np.flatnonzero(roles == role_code("follower"))
+    x = positions[fol]
+    f = fol.size
+    kappa = np.full((f, 2), np.nan)
+    err = np.full(f, np.nan)
+    ang = np.full(f, np.nan)
+    if f == 0 or lead.shape[0] == 0:
+        return kappa, err, ang
+    zbar = lead.mean(axis=0)
+    tree = cKDTree(x)
+    for k, nbrs in enumerate(tree.query_ball_point(x, sensing_range)):
+        others = x[[j for j in nbrs if j != k]]
+        kappa[k] = x[k] + desired_point(
+            lead - x[k], others - x[k], corners.corner_range, corners.form
+        )
+        err[k] = float(np.hypot(*(x[k] - kappa[k])))
+        ang[k] = view_angle_error(x[k] - zbar, others - zbar)
+    return kappa, err, ang
+
+
+class LeaderFollowerMeasure(Measure):
+    """Cornering errors, collisions, border violations (see the module docstring).
+
+    Parameters
+    ----------
+    corners
+        The objective (corner range, form, tolerances).
+    sensing_range
+        R of the neighbour sensor.
+    arena
+        ``(xmin, ymin, xmax, ymax)`` or None (no borders to violate).
+    """
+
+    name = "leader_follower"
+
+    def __init__(
+        self,
+        corners: CornerFormation,
+        sensing_range: float,
+        arena: tuple[float, float, float, float] | None = None,
+    ) -> None:
+        self.corners = corners
+        self.sensing_range = float(sensing_range)
+        self.arena = arena
+        self.converged = False
+        self.t_formation: float | None = None
+        self.collisions = 0
+        self.collision_steps = 0
+        self.border_violations = 0
+        self.min_separation = np.inf
+        self._pairs: set[tuple[int, int]] = set()
+        self._overlapping: set[tuple[int, int]] = set()
+        self._outside: set[int] = set()
+        self.errors = np.empty(0)
+        self.angles = np.empty(0)
+        self.follower_uids = np.empty(0, dtype=np.int64)
+
+    def observe(self, frame: Frame) -> None:
+        w: World = frame.world
+        x = w.positions
+        radius = w.radius
+        self._bodies(w, x, radius)
+        _, err, ang = corner_errors(x, w.role, self.corners, self.sensing_range)
+        fol = w.role == role_code("follower")
+        self.follower_uids = w.uid[fol].copy()
+        self.errors, self.angles = err, ang
+        r = float(radius[fol].max(initial=0.0))
+        tol, atol = self.corners.tolerances(r)
+        if err.size and np.all(np.isfinite(err)):
+            within = bool(np.all(err <= tol))
+            if within and self.t_formation is None:
+                self.t_formation = frame.t
+            self.converged = within and bool(np.all(ang <= atol))
+        else:
+            self.converged = False
+
+    def _bodies(self, w: World, x: np.ndarray, radius: np.ndarray) -> None:
+        n = x.shape[0]
+        now: set[tuple[int, int]] = set()
+        if n > 1:
+            reach = 2.0 * float(radius.max(initial=0.0))
+            tree = cKDTree(x)
+            d, j = tree.query(x, k=2)
+            gaps_nn = d[:, 1] - radius - radius[j[:, 1]]
+            self.min_separation = min(self.min_separation, float(gaps_nn.min()))
+            if reach > 0:
+                pairs = tree.query_pairs(reach, output_type="ndarray")
+                if pairs.size:
+                    a, b = pairs[:, 0], pairs[:, 1]
+                    gap = np.hypot(*(x[a] - x[b]).T) - radius[a] - radius[b]
+                    hit = gap < 0
+                    uid = w.uid
+                    now = {(int(uid[p]), int(uid[q])) for p, q in zip(a[hit], b[hit], strict=True)}
+        if now:
+            self.collision_steps += 1
+        self.collisions += len(now - self._overlapping)
+        self._pairs |= now
+        self._overlapping = now
+        if self.arena is not None:
+            xmin, ymin, xmax, ymax = self.arena
+            out = (
+                (x[:, 0] - radius < xmin)
+                | (x[:, 0] + radius > xmax)
+                | (x[:, 1] - radius < ymin)
+                | (x[:, 1] + radius > ymax)
+            )
+            outside = {int(u) for u in w.uid[out]}
+            self.border_violations += len(outside - self._outside)
+            self._outside = outside
+
+    def series(self) -> dict[str, float]:
+        if self.errors.size == 0:
+            return {}
+        return {
+            "max_displacement_error": float(np.nanmax(self.errors)),
+            "sum_displacement_error": float(np.nansum(self.errors)),
+            "max_angle_error": float(np.nanmax(self.angles)),
+            "sum_angle_error": float(np.nansum(self.angles)),
+        }
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "collisions": int(self.collisions),
+            "collision_pairs": len(self._pairs),
+            "collision_steps_bodies": int(self.collision_steps),
+            "border_violations": int(self.border_violations),
+            "min_separation": float(self.min_separation)
+            if np.isfinite(self.min_separation)
+            else None,
+            "final_displacement_error": [round(float(v), 6) for v in self.errors],
+            "final_angle_error": [round(float(v), 6) for v in self.angles],
+            "t_formation": None if self.t_formation is None else round(float(self.t_formation), 10),
+            "formation_reached": bool(self.converged),
+            "follower_uids": [int(u) for u in self.follower_uids],
+        }
