@@ -8,7 +8,8 @@ site, at rest) or ``t_max``.  Seeds are ``0..k-1``.  For each size the script
 prints one markdown row (success, median time to convergence, final lattice
 defects, connectivity, path ratio, minimum separation, wall time) and saves
 ``ch3_patch_<n>.png`` (final positions of seed 0 with the free sites of the
-fitted lattice next to them) in ``--out``.
+fitted lattice next to them) and ``ch3_defects_<n>.png`` (seed 0's lattice
+defects over time) in ``--out``.
 
 Usage::
 
@@ -75,8 +76,10 @@ def _one(args: tuple[int, str, int, float, bool, dict]) -> dict:
     }
     row["wall_s"] = time.perf_counter() - t0
     if keep:
-        last = res.recording.positions[-1]
+        rec = res.recording
+        last = rec.positions[-1]
         row["final"] = last[~np.isnan(last[:, 0])]
+        row["defects_t"] = (np.asarray(rec.step_times), np.asarray(rec.lattice_defects))
     return row
 
 
@@ -143,6 +146,17 @@ def main() -> None:
             title=f"{n} robots, {args.protocol}, seed 0, t = {r0['sim_time']:.1f} s: {state}",
         )
         fig.savefig(args.out / f"ch3_patch_{n}.png", dpi=120)
+        plt.close(fig)
+        t, d = r0["defects_t"]
+        fig, ax = plt.subplots(figsize=(7, 3))
+        ax.plot(t, 100.0 * d / n, lw=1.2)
+        ax.axhline(1.0, color="0.5", ls="--", lw=0.8)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("lattice defects (% of robots)")
+        ax.set_ylim(0, 100)
+        ax.set_title(f"{n} robots, {args.protocol}, seed 0")
+        fig.tight_layout()
+        fig.savefig(args.out / f"ch3_defects_{n}.png", dpi=120)
         plt.close(fig)
 
 
