@@ -9,9 +9,14 @@ R' = 2 m), each from the same random starts and headings with
 converged, runs with a collision (bodies overlapping) or a border violation,
 the smallest body gap over all runs, and the median t_formation.
 
+``--robust`` prints a second table, with the cones on: the same teams with
+Section 5.6's unsynchronised control (one follower acts per step), a command
+delay of 3 steps, a static-friction dead zone of 0.05 m/s, and motors that
+fail for a period with probability 0.02 per wheel and period.
+
 Usage::
 
-    python benchmarks/study_ch5_cones.py --seeds 20
+    python benchmarks/study_ch5_cones.py --seeds 20 [--robust]
 """
 
 from __future__ import annotations
@@ -28,55 +33,88 @@ TEAMS = {
     "Scenario 3 (6 / 2)": (6, [[-1.0, 0.0], [1.0, 0.0]]),
 }
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "ch5-leaders.toml"
+#: robustness variants: ([dynamics] keys, [protocol_options] keys)
+ROBUST = {
+    "one follower per step": ({}, {"update": "one-at-a-time"}),
+    "delay 3 steps": ({"delay_steps": 3}, {}),
+    "dead zone 0.05 m/s": ({"dead_zone": 0.05}, {}),
+    "motor failure 0.02": ({"motor_failure": 0.02}, {}),
+}
+
+
+def _row(raw: dict, seeds: int, **labels) -> dict:
+    from swarmshaper.runner import run
+    from swarmshaper.scenario import scenario_from_dict
+
+    ms = [run(scenario_from_dict(dict(raw, seed=s))).metrics for s in range(seeds)]
+    tf = [m["t_formation"] for m in ms if m["t_formation"] is not None]
+    return {
+        **labels,
+        "converged": sum(m["converged"] for m in ms),
+        "collided": sum(m["collisions"] > 0 for m in ms),
+        "crossed": sum(m["border_violations"] > 0 for m in ms),
+        "min_gap": min(m["min_separation"] for m in ms),
+        "t_formation": float(np.median(tf)) if tf else None,
+        "runs": seeds,
+    }
+
+
+def _team(count: int, leaders: list) -> dict:
+    from swarmshaper.tomlfile import read_toml
+
+    raw = copy.deepcopy(read_toml(EXAMPLE))
+    raw["robots"]["count"] = count
+    raw["leaders"]["positions"] = leaders
+    return raw
 
 
 def study(seeds: int) -> list[dict]:
     """One row per team and avoidance setting."""
-    from swarmshaper.runner import run
-    from swarmshaper.scenario import scenario_from_dict
-    from swarmshaper.tomlfile import read_toml
-
-    base = read_toml(EXAMPLE)
     rows = []
     for team, (count, leaders) in TEAMS.items():
         for cones in (True, False):
-            raw = copy.deepcopy(base)
-            raw["robots"]["count"] = count
-            raw["leaders"]["positions"] = leaders
+            raw = _team(count, leaders)
             if not cones:
                 raw.pop("safety")
-            ms = [run(scenario_from_dict(dict(raw, seed=s))).metrics for s in range(seeds)]
-            tf = [m["t_formation"] for m in ms if m["t_formation"] is not None]
-            rows.append(
-                {
-                    "team": team,
-                    "avoidance": "heading-cones" if cones else "none",
-                    "converged": sum(m["converged"] for m in ms),
-                    "collided": sum(m["collisions"] > 0 for m in ms),
-                    "crossed": sum(m["border_violations"] > 0 for m in ms),
-                    "min_gap": min(m["min_separation"] for m in ms),
-                    "t_formation": float(np.median(tf)) if tf else None,
-                    "runs": seeds,
-                }
-            )
+            rows.append(_row(raw, seeds, team=team, case="heading-cones" if cones else "none"))
     return rows
+
+
+def robust(seeds: int) -> list[dict]:
+    """One row per team and robustness variant (cones on)."""
+    rows = []
+    for team, (count, leaders) in TEAMS.items():
+        for case, (dyn, opts) in ROBUST.items():
+            raw = _team(count, leaders)
+            raw["dynamics"].update(dyn)
+            raw["protocol_options"] = dict(opts)
+            rows.append(_row(raw, seeds, team=team, case=case))
+    return rows
+
+
+def _print(rows: list[dict], head: str) -> None:
+    print(
+        f"| team | {head} | converged | runs with a collision | runs crossing a border "
+        "| min body gap (m) | median t_formation (s) |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        tf = "-" if r["t_formation"] is None else f"{r['t_formation']:.2f}"
+        print(
+            f"| {r['team']} | {r['case']} | {r['converged']}/{r['runs']} | {r['collided']} "
+            f"| {r['crossed']} | {r['min_gap']:.3f} | {tf} |"
+        )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--robust", action="store_true", help="also the robustness table")
     args = ap.parse_args()
-    print(
-        "| team | avoidance | converged | runs with a collision | runs crossing a border "
-        "| min body gap (m) | median t_formation (s) |"
-    )
-    print("|---|---|---|---|---|---|---|")
-    for r in study(args.seeds):
-        tf = "-" if r["t_formation"] is None else f"{r['t_formation']:.2f}"
-        print(
-            f"| {r['team']} | {r['avoidance']} | {r['converged']}/{r['runs']} | {r['collided']} "
-            f"| {r['crossed']} | {r['min_gap']:.3f} | {tf} |"
-        )
+    _print(study(args.seeds), "avoidance")
+    if args.robust:
+        print()
+        _print(robust(args.seeds), "variant (cones on)")
 
 
 if __name__ == "__main__":

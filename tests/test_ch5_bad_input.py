@@ -21,6 +21,9 @@ def _sub(*pairs: str) -> str:
 
 
 FOLLOWERS = 'init = "random"'
+_SAFETY = EXAMPLE[EXAMPLE.index("[[safety]]") : EXAMPLE.index("[stop]")]
+assert _SAFETY in EXAMPLE
+AVOID = EXAMPLE.replace(_SAFETY, "[avoidance]\nmethod = METHOD\n")
 
 
 @pytest.mark.parametrize(
@@ -68,6 +71,21 @@ FOLLOWERS = 'init = "random"'
         (_sub("[stop]", '[protocol_options]\nalpha = "0.5"\n[stop]'), "protocol_options.alpha"),
         (_sub("[stop]", "[[events]]\nt = 1.0\nleave = { robots = [1] }\n[stop]"), "events"),
         (_sub("margin = 0.2", "margin = 0.2\nwidth = 1.0"), "safety[0].width"),
+        (_sub("margin = 0.2", "margin = 0.2\nescape_angle = 1.0"), "safety[0].escape_angle"),
+        (_sub("[stop]", '[avoidance]\nmethod = "cones"\n[stop]'), "avoidance"),
+        (AVOID.replace("METHOD", '"barrier"'), "avoidance.method"),
+        (AVOID.replace("METHOD", '"cones"\nrange = 0.8'), "avoidance.range"),
+        (AVOID.replace("METHOD", '"cones"\nrange = -1.0'), "avoidance.range"),
+        (AVOID.replace("METHOD", '"cones"\nwidth = 1.0'), "avoidance.width"),
+        (AVOID.replace("METHOD", '"none"\nrange = 2.0'), "avoidance.range"),
+        (
+            _sub('model = "two-wheeled"', 'model = "two-wheeled"\nmotor_failure = 1.0'),
+            "dynamics.motor_failure",
+        ),
+        (
+            _sub("[stop]", '[protocol_options]\nupdate = "sometimes"\n[stop]'),
+            "protocol_options.update",
+        ),
     ],
 )
 def test_bad_ch5_input_is_one_line_and_exit_2(tmp_path, text, field):

@@ -169,8 +169,9 @@ def test_moving_into_a_cone_brakes_vi():
 def test_at_rest_it_turns_toward_the_free_edge_nearest_the_goal_vii():
     b, rep = _one([1.5, 0.0], 0.0, [0.0, 0.0], goal=[0.0, 3.0])
     out, hit = _stage().apply(b, np.array([[0.1, 0.1]]), None, reports=rep)
-    half = np.arcsin(1.0 / 1.5)  # the cone of two bodies of 0.5 m at 1.5 m
-    np.testing.assert_allclose(out, [[-half, half]])  # anticlockwise, toward the left edge
+    # the cone of two bodies of 0.5 m at 1.5 m, and the default escape angle beyond its edge
+    half = np.arcsin(1.0 / 1.5) + 0.05
+    np.testing.assert_allclose(out, [[-half, half]])  # anticlockwise, past the left edge
     b, rep = _one([1.5, 0.0], 0.0, [0.0, 0.0], goal=[0.0, -3.0])
     out, _ = _stage().apply(b, np.array([[0.1, 0.1]]), None, reports=rep)
     np.testing.assert_allclose(out, [[half, -half]])
@@ -194,6 +195,16 @@ def test_spinning_with_no_cone_left_stops_iv():
     out, hit = _stage().apply(b, np.array([[0.2, 0.2]]), None, reports=rep)
     np.testing.assert_array_equal(out, [[0.0, 0.0]])
     assert hit.tolist() == [True]
+
+
+def test_motion_along_an_edge_is_allowed():
+    # beside a wall closer than two radii the cone is a half-plane; along the wall is free
+    b = _batch([([], [], [[5.0, 5.0]], -np.pi / 2, [0.3, 0.3])])
+    b.extra.update(border_offsets=np.array([0, 1]), borders=np.array([[0.9, 0.0]]))
+    cmd = np.array([[0.4, 0.4]])
+    out, hit = _stage().apply(b, cmd, None, reports={})
+    np.testing.assert_array_equal(out, cmd)
+    assert hit.tolist() == [False]
 
 
 def test_a_wall_is_a_cone():
@@ -349,3 +360,72 @@ def test_per_leader_form_runs_and_converges():
     raw["formation"]["desired"] = "per-leader"
     m = run(scenario_from_dict(raw)).metrics
     assert m["converged"] and m["collisions"] == 0
+
+
+# -- [avoidance], unsynchronised control, robustness ---------------------------------------
+
+
+def _as_avoidance(raw: dict, **table) -> dict:
+    raw = copy.deepcopy(raw)
+    raw.pop("safety")
+    raw["avoidance"] = table
+    return raw
+
+
+def test_avoidance_table_is_the_heading_cones_stage():
+    raw = _raw(6, [(-1.0, 0.0), (1.0, 0.0)], seed=5)
+    a = run(scenario_from_dict(raw))
+    b = run(scenario_from_dict(_as_avoidance(raw, method="cones", range=2.0, margin=0.2)))
+    np.testing.assert_array_equal(a.recording.positions, b.recording.positions)
+    c = run(scenario_from_dict(_as_avoidance(raw, method="none")))
+    assert c.metrics["collisions"] > 0  # as without any stage (seed 5 above)
+
+
+def test_one_at_a_time_changes_one_followers_wheels_per_step():
+    raw = _raw(seed=0)
+    raw["protocol_options"] = {"update": "one-at-a-time"}
+    raw.pop("safety")  # so that only the brain changes wheel speeds
+    sim = build_simulation(scenario_from_dict(raw))
+    counts = []
+    for _ in range(60):
+        before = sim.world.state[:, 3:5].copy()
+        sim.step()
+        after = sim.world.state[:, 3:5]
+        counts.append(int(np.count_nonzero(np.any(after != before, axis=1))))
+    assert max(counts) == 1 and sum(counts) > 30  # the first step decides nothing
+    m = run(scenario_from_dict(raw)).metrics
+    assert m["protocol_activations"] > 0
+
+
+def test_motor_failure_stops_wheels_at_the_measured_rate():
+    dyn = TwoWheeled(TwoWheeled.Options(wheel_base=1.0, motor_failure=0.25))
+    state = dyn.initial_state(np.zeros((2000, 2)), None)
+    out = dyn.step(state, np.full((2000, 2), 0.5), 0.05, np.random.default_rng(0))
+    stopped = float(np.mean(out[:, 3:5] == 0.0))
+    assert 0.22 < stopped < 0.28
+    again = dyn.step(state, np.full((2000, 2), 0.5), 0.05, np.random.default_rng(0))
+    np.testing.assert_array_equal(out, again)
+    plain = TwoWheeled(TwoWheeled.Options(wheel_base=1.0))
+    np.testing.assert_array_equal(
+        plain.step(state, np.full((2000, 2), 0.5), 0.05, np.random.default_rng(0))[:, 3:5], 0.5
+    )
+
+
+@pytest.mark.parametrize(
+    ("dyn", "opts"),
+    [
+        ({"delay_steps": 3}, {}),
+        ({"dead_zone": 0.05}, {}),
+        ({"motor_failure": 0.02}, {}),
+        ({}, {"update": "one-at-a-time"}),
+    ],
+)
+def test_robust_runs_still_reach_the_polygon(dyn, opts):
+    """Measured (docs/ch5.md): 20/20 for every variant and team over seeds 0-19."""
+    raw = _raw(6, [(-1.0, 0.0), (1.0, 0.0)])
+    raw["dynamics"].update(dyn)
+    raw["protocol_options"] = opts
+    for seed in range(3):
+        m = run(scenario_from_dict(dict(raw, seed=seed))).metrics
+        assert m["converged"], (seed, m["final_displacement_error"])
+        assert m["collisions"] == 0 and m["border_violations"] == 0

@@ -182,6 +182,7 @@ class ScenarioModel(StrictModel):
     arena: ArenaModel | None = None
     events: list[EventModel] = []
     safety: list[dict[str, Any]] = []
+    avoidance: dict[str, Any] | None = None
     stop: StopModel = StopModel()
     protocol_options: dict[str, Any] = {}
     record: RecordModel = RecordModel()
@@ -639,6 +640,9 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
     safety = tuple(
         _plugin_options(SAFETY, t, "stage", f"safety[{k}]") for k, t in enumerate(m.safety)
     )
+    safety_fields = [f"safety[{k}]" for k in range(len(safety))]
+    if m.avoidance is not None:
+        safety, safety_fields = _avoidance(m, safety, safety_fields)
     seq = np.random.SeedSequence(m.seed)
     f_rng = np.random.default_rng(seq.spawn(1)[0])
     r = m.robots
@@ -746,7 +750,7 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
     headings: np.ndarray | str | None = None
     sensors = tuple(m.sensing.extra)
     if corners is not None:
-        leaders = _check_team(m, start, arena, safety, n)
+        leaders = _check_team(m, start, arena, safety, safety_fields)
         if arena is not None and "borders" not in sensors:
             sensors = (*sensors, "borders")
     if r.headings is not None:
@@ -853,7 +857,7 @@ def _check_team(
     start: np.ndarray | None,
     arena: tuple[float, float, float, float] | None,
     safety: tuple[PluginSpec, ...],
-    n: int,
+    safety_fields: list[str],
 ) -> np.ndarray:
     """Leaders, followers and the arena of a Chapter 5 team; returns the leaders."""
     r = float(m.robots.radius)
@@ -880,23 +884,50 @@ def _check_team(
                 f"robots.positions[{k}]",
                 f"overlaps leader {j} ({d[k, j]:.3g} m apart, bodies need {2 * r:.3g} m)",
             )
-    for k, spec in enumerate(safety):
+    for spec, sf in zip(safety, safety_fields, strict=True):
         if spec.name != "heading-cones":
             continue
         rng_ = spec.options.range if spec.options.range is not None else 4 * r
         if rng_ < 2 * r:
             raise InputError(
-                f"safety[{k}].range",
+                f"{sf}.range",
                 f"{rng_:g} m is below two body radii ({2 * r:g} m): robots would touch "
                 "before they avoid each other",
             )
         if rng_ > m.sensing.range:
             raise InputError(
-                f"safety[{k}].range",
+                f"{sf}.range",
                 f"{rng_:g} m exceeds the sensing range {m.sensing.range:g} m "
                 "(a robot avoids only what it senses)",
             )
     return lead
+
+
+def _avoidance(
+    m: ScenarioModel, safety: tuple[PluginSpec, ...], fields: list[str]
+) -> tuple[tuple[PluginSpec, ...], list[str]]:
+    """``[avoidance] method = "cones" | "none"`` plus the stage's keys: the
+    ``heading-cones`` stage run before the ``[[safety]]`` stages."""
+    table = dict(m.avoidance or {})
+    method = table.pop("method", "cones")
+    if PROTOCOLS.get(m.protocol).objective != "corners":
+        raise InputError("avoidance", f"protocol '{m.protocol}' has no leader-follower avoidance")
+    if method not in ("cones", "none"):
+        raise InputError(
+            "avoidance.method",
+            f"must be 'cones' or 'none', not {method!r} (barrier certificates are not "
+            "implemented yet)",
+        )
+    if any(s.name == "heading-cones" for s in safety):
+        raise InputError("avoidance", "give the heading cones once: here or in [[safety]]")
+    if method == "none":
+        if table:
+            raise InputError(f"avoidance.{next(iter(table))}", "method = 'none' takes no keys")
+        return safety, fields
+    spec = PluginSpec(
+        "heading-cones", validate_options(SAFETY.get("heading-cones").Options, table, "avoidance")
+    )
+    return (spec, *safety), ["avoidance", *fields]
 
 
 def _no_overlap(p: np.ndarray, r: float, field: str) -> None:

@@ -36,19 +36,20 @@ printed ``sign((kappa - x)^T A e) sign((kappa - x)^T e)`` for a robot at rest.
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field
 
-from swarmshaper.engine.brain import Brain, BrainContext, Workspace
-from swarmshaper.engine.localview import ViewBatch
+from swarmshaper.engine.brain import Brain, BrainContext, Decision, Workspace
+from swarmshaper.engine.localview import LocalView, ViewBatch
 from swarmshaper.engine.world import role_code
 from swarmshaper.options import NonNegative, Positive, StrictModel
 from swarmshaper.protocols.base import PROTOCOLS
 from swarmshaper.protocols.ch5_desired import CornerFormation, desired_point, right_of
 
-__all__ = ["Ch5Options", "LeaderFollower", "StationaryLeader", "wheel_command"]
+__all__ = ["Ch5Options", "FollowerMemory", "LeaderFollower", "StationaryLeader", "wheel_command"]
 
 
 class Ch5Options(StrictModel):
@@ -70,6 +71,12 @@ class Ch5Options(StrictModel):
     stop_distance
         A follower this close to kappa (m) brakes to rest (Section 5.7.2: the
         followers stop near their desired positions).
+    update
+        ``"synchronous"``: every follower changes its wheel speeds at every
+        step; ``"one-at-a-time"``: Section 5.6's unsynchronised control, one
+        follower (drawn at random from the run's stream each step) changes
+        them and the others hold theirs.  The safety stages act on every
+        follower at every step either way.
     """
 
     alpha: float = Field(0.5, gt=0, le=1)
@@ -77,6 +84,7 @@ class Ch5Options(StrictModel):
     sigma: float = Field(0.9, gt=0, lt=1)
     max_speed: Positive = 1.0
     stop_distance: NonNegative = 0.02
+    update: Literal["synchronous", "one-at-a-time"] = "synchronous"
 
 
 def wheel_command(
@@ -139,6 +147,13 @@ def wheel_command(
     return np.array([vl + f_c + f_b, vr + f_c - f_b])
 
 
+@dataclass
+class FollowerMemory:
+    """A follower's own memory: whether it acts this step (``one-at-a-time``)."""
+
+    act: bool = False
+
+
 @PROTOCOLS.register("ch5-leader-follower")
 class LeaderFollower(Brain):
     """Section 5.5's follower on the two-wheeled model (see the module docstring)."""
@@ -157,6 +172,20 @@ class LeaderFollower(Brain):
             raise ValueError("ch5-leader-follower needs context.wheel_base (two-wheeled robots)")
         self.corners: CornerFormation = context.corners
 
+    def init_memory(self, view: LocalView) -> FollowerMemory:
+        return FollowerMemory()
+
+    def triggered(self, batch: ViewBatch, rng: np.random.Generator) -> np.ndarray:
+        """``one-at-a-time``: one follower acts this step (Section 5.6)."""
+        out = np.zeros(batch.n, dtype=bool)
+        if self.options.update == "one-at-a-time" and batch.n:
+            out[int(rng.integers(batch.n))] = True
+        return out
+
+    def decide(self, view: LocalView, memory: FollowerMemory) -> Decision:
+        memory.act = True
+        return Decision(None, "act")
+
     def control(self, batch: ViewBatch, memories: list[Any], workspace: Workspace) -> np.ndarray:
         n = batch.n
         out = np.zeros((n, 2))
@@ -168,16 +197,26 @@ class LeaderFollower(Brain):
         follower = role_code("follower")
         o: Ch5Options = self.options  # type: ignore[assignment]
         R = self.corners.corner_range
+        hold = o.update == "one-at-a-time"
         for i in range(n):
+            acts = True
+            if hold:
+                mem = memories[i]
+                acts = mem is not None and mem.act
+                if mem is not None:
+                    mem.act = False
             a, b = int(batch.offsets[i]), int(batch.offsets[i + 1])
             z = lead[off[i] : off[i + 1]] if off is not None else np.empty((0, 2))
             if z.shape[0] == 0:  # no leader seen: brake
-                out[i] = batch.wheels[i] + o.alpha * (0.0 - batch.wheels[i])
+                out[i] = batch.wheels[i] + (o.alpha * (0.0 - batch.wheels[i]) if acts else 0.0)
                 continue
             roles = batch.neighbour_roles[a:b]
             nb = batch.displacements[a:b][roles == follower]
             kappa = desired_point(z, nb, R, self.corners.form)
             goal[i] = kappa
+            if not acts:  # not this follower's instant (Section 5.6): hold the wheel speeds
+                out[i] = batch.wheels[i]
+                continue
             out[i] = wheel_command(
                 kappa,
                 float(batch.heading[i]),

@@ -128,6 +128,7 @@ class TwoWheeledOptions(StrictModel):
     dead_zone: NonNegative = 0.0
     delay_steps: int = Field(0, ge=0, le=MAX_DELAY_STEPS)
     initial_heading: Finite = 0.0
+    motor_failure: float = Field(0.0, ge=0, lt=1)
 
 
 @DYNAMICS.register("two-wheeled")
@@ -146,7 +147,11 @@ class TwoWheeled(Dynamics):
        scaled by the same factor, so the arc's curvature is kept;
     4. **dead zone** (``dead_zone``, static friction): a wheel commanded below
        this speed (m/s) in magnitude does not turn;
-    5. (6.1) with the resulting speeds held for the period.
+    5. **motor failure** (``motor_failure``, Chapter 5's "occasional motor
+       failure"): each wheel's motor independently fails to turn for the
+       period with this probability (drawn from the plant's stream); the
+       robot feels the wheel at rest;
+    6. (6.1) with the resulting speeds held for the period.
 
     ``wheel_base`` is ``2 R`` of (6.1) (m); ``initial_heading`` (rad) is the
     heading robots start and join with.
@@ -201,6 +206,9 @@ class TwoWheeled(Dynamics):
 
     def step(self, state, command, dt, rng):
         wheels = self.applied_wheels(state, command)
+        p = self.options.motor_failure
+        if p > 0.0:
+            wheels = np.where(rng.random(wheels.shape) < p, 0.0, wheels)
         out = np.empty_like(state)
         out[:, :3] = step(state[:, :3], wheels, self.half_base, dt)  # (6.1)
         out[:, 3:5] = wheels

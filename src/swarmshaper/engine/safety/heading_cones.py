@@ -14,7 +14,10 @@ commands are tested, the thesis's "theory" case with e(k+1) known), the
 avoidance set gamma is the union of the edges of the cones that contain
 ``m`` (i)-iii)).  Then:
 
-* iv) gamma empty and in avoidance mode: stop, ``v(k + 1) = 0``;
+* iv) gamma empty and in avoidance mode: stop, ``v(k + 1) = 0`` (a robot
+  that neither moves nor commands a move keeps turning: it has no motion
+  to test, as when it holds its wheel speeds between its instants under
+  unsynchronised control);
 * v) gamma empty, normal mode: the brain's command passes;
 * vi) gamma not empty, normal mode (moving): enter avoidance, ``v(k + 1) = 0``;
 * vii) gamma not empty, in avoidance mode: turn in place toward gamma*, the
@@ -37,6 +40,7 @@ only the robot's own view: sensed displacements, walls, heading and wheels.
 from __future__ import annotations
 
 import numpy as np
+from pydantic import Field
 
 from swarmshaper.engine.safety import SAFETY, SafetyStage
 from swarmshaper.options import NonNegative, Positive, StrictModel
@@ -49,19 +53,26 @@ _TINY = 1e-9
 class HeadingConesOptions(StrictModel):
     """``range``: the avoidance range R' (m; default four body radii);
     ``margin`` (m) added to the sum of radii; ``turn_gain``: eta of vii) (m/s
-    per rad, ``eta_l = eta_r``); ``borders``: avoid the walls the ``borders``
-    sensor reports."""
+    per rad, ``eta_l = eta_r``); ``escape_angle`` (rad): vii) aims this far
+    beyond the edge gamma*, so that the turn leaves the cone instead of
+    approaching its edge for ever; ``borders``: avoid the walls the
+    ``borders`` sensor reports."""
 
     range: Positive | None = None
     margin: NonNegative = 0.0
     turn_gain: Positive = 1.0
+    escape_angle: float = Field(0.05, ge=0, le=0.5)
     borders: bool = True
 
 
 def in_cones(direction: np.ndarray, units: np.ndarray, half: np.ndarray) -> np.ndarray:
     """``(m,)`` bool: which cones (axes ``units`` ``(m, 2)``, half-angles ``half``)
-    contain the unit ``direction`` ``(2,)`` (edges included)."""
-    return units @ direction >= np.cos(half) - 1e-12
+    contain the unit ``direction`` ``(2,)`` strictly inside.
+
+    The edges are the escape directions gamma of Section 5.5, so motion along
+    an edge is allowed (a robot beside a wall may drive along it).
+    """
+    return units @ direction > np.cos(half) + 1e-9
 
 
 def cone_edges(units: np.ndarray, half: np.ndarray) -> np.ndarray:
@@ -121,6 +132,8 @@ class HeadingCones(SafetyStage):
             spinning = abs(vl + vr) <= _TINY * max(1.0, abs(vl)) and abs(vl) > _TINY
             e = np.array([np.cos(batch.heading[i]), np.sin(batch.heading[i])])
             motions = [np.sign(v) * e for v in (v_now, v_cmd) if abs(v) > _TINY]
+            if not motions:  # no translation, had or wanted: nothing to avoid
+                continue
             active = np.zeros(units.shape[0], dtype=bool)
             for m in motions:
                 active |= in_cones(m, units, half)
@@ -135,8 +148,8 @@ class HeadingCones(SafetyStage):
                 continue
             # vii) turn in place toward gamma*
             m = np.sign(v_cmd) * e if abs(v_cmd) > _TINY else e
-            edges = cone_edges(units[active], half[active])
-            free = np.array([not in_cones(g, units, half - 1e-9).any() for g in edges])
+            edges = cone_edges(units[active], half[active] + self.options.escape_angle)
+            free = np.array([not in_cones(g, units, half).any() for g in edges])
             cand = edges[free] if free.any() else edges
             want = m
             if goal is not None and np.all(np.isfinite(goal[i])):
