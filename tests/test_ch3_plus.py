@@ -103,13 +103,19 @@ def test_options_defaults_and_off(lattice):
     assert ScalablePlusProtocol(ctx, opts).grain is not None
 
 
-@pytest.mark.parametrize("grain", ["off", "majority"])
-def test_decide_batch_matches_decide(grain):
+@pytest.mark.parametrize(
+    ("grain", "interval"), [("off", 0.0), ("majority", 0.0), ("majority", 0.05)]
+)
+def test_decide_batch_matches_decide(grain, interval):
     """The vectorised decision phase and robot-by-robot decide give the same run."""
     ends = []
     for batch in (True, False):
         sc = thesis_scenario(
-            "ch3-scalable-plus", seed=1, t_max=3.0, rule="t-max", options={"grain": grain}
+            "ch3-scalable-plus",
+            seed=1,
+            t_max=3.0,
+            rule="t-max",
+            options={"grain": grain, "min_interval": interval, "quiet_interval": interval},
         )
         sim = Simulation.from_scenario(sc)
         sim.reset()

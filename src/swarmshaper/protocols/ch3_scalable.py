@@ -970,12 +970,22 @@ class Ch3Options(StrictModel):
         own clock of activations) between two protocol runs of a robot; a
         change seen sooner waits for the interval to pass.  0 (the default)
         runs at every change.
+    quiet_interval
+        Time (s, on the same clock) between two checks of an activation with
+        nothing to re-plan (``ch3-scalable-plus``: the stall test of the grain
+        repair).  0 (the default) checks at every activation.
     """
 
     compactness: Literal["empty", "spread"] = "empty"
     step0_triples: Literal["reference", "own"] = "reference"
     trigger: Literal["every-step", "neighbours-changed"] = "every-step"
     min_interval: NonNegative = 0.0
+    quiet_interval: NonNegative = 0.0
+
+
+def _samples(interval: float, dt: float) -> int:
+    """Samples of ``dt`` in ``interval`` s (rounded up; 0 for no interval)."""
+    return int(math.ceil(interval / float(dt) - 1e-9)) if interval > 0 else 0
 
 
 class _Ch3Base(Brain):
@@ -1005,8 +1015,9 @@ class _Ch3Base(Brain):
             adjacency=getattr(self.options, "adjacency", "range"),
         )
         self.every_step = self.options.trigger == "every-step"
-        interval = float(self.options.min_interval)
-        self.hold = int(math.ceil(interval / float(context.dt) - 1e-9)) if interval > 0 else 0
+        interval = float(self.options.min_interval)  # both on the robot's clock of activations
+        self.hold = _samples(interval, context.dt)
+        self.quiet_hold = _samples(float(self.options.quiet_interval), context.dt)
 
     def triggered(self, batch: ViewBatch, rng: np.random.Generator) -> np.ndarray:
         # "neighbours-changed" is judged in decide(): only the memory knows the last set
@@ -1056,17 +1067,22 @@ class _Ch3Base(Brain):
         sig = label_signature(batch.neighbour_ids, batch.offsets)
         old = np.empty(rows.size, dtype=np.int64)
         wait = np.zeros(rows.size, dtype=bool)
+        ticks = np.empty(rows.size, dtype=np.int64)
         for idx, i in enumerate(rows.tolist()):
             m = memories[i]
             m.ticks += 1
+            ticks[idx] = m.ticks
             old[idx] = m.signature if m.runs else -2
             wait[idx] = m.runs > 0 and m.ticks - m.last_tick < self.hold
         out = [_NONE] * rows.size
         moved = (sig[rows] != old) & ~wait
+        quiet = ~moved
+        if self.quiet_hold:
+            quiet &= ticks % self.quiet_hold == 0
         for idx in np.flatnonzero(moved).tolist():
             i = int(rows[idx])
             out[idx] = self._run(batch.view(i), memories[i], int(sig[i]))
-        self._quiet_rows(batch, rows, ~moved, memories, workspace, out)
+        self._quiet_rows(batch, rows, quiet, memories, workspace, out)
         return out
 
     def _quiet(self, view: LocalView, memory: Ch3Memory) -> Decision:
@@ -1261,7 +1277,7 @@ class ScalablePlusProtocol(_Ch3Base):
         return self.command_of(np.zeros(rows.size, dtype=np.intp), phi, 1)[0]
 
     def _quiet(self, view: LocalView, memory: Ch3Memory) -> Decision:
-        if self.grain is None:
+        if self.grain is None or (self.quiet_hold and memory.ticks % self.quiet_hold):
             return _NONE
         d = view.displacements
         if d.shape[0] == 0 or not self.grain.bad_links(d).any():
@@ -1277,8 +1293,11 @@ class ScalablePlusProtocol(_Ch3Base):
         if self.grain is None or batch.observer.size == 0:
             return
         n = batch.n
-        bad = self.grain.bad_links(batch.displacements)
-        bad_row = np.bincount(batch.observer[bad], minlength=n) > 0
+        check = np.zeros(n, dtype=bool)
+        check[rows[quiet]] = True
+        links = np.flatnonzero(check[batch.observer])  # only the checked rows' links
+        bad = self.grain.bad_links(batch.displacements[links])
+        bad_row = np.bincount(batch.observer[links[bad]], minlength=n) > 0
         cand = np.flatnonzero(quiet & bad_row[rows])
         if cand.size == 0:
             return
