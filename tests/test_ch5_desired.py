@@ -125,3 +125,29 @@ def test_tolerances_default_to_the_body_radius():
 def test_no_leader_is_an_error():
     with pytest.raises(ValueError, match="leader"):
         desired_point(np.empty((0, 2)), np.empty((0, 2)), 1.0)
+
+
+def test_corner_reference_against_brute_force():
+    """The turned-corner reference: 0 for starts on a turned copy, and equal to a
+    brute force over every turn (fine grid) and every assignment (permutations)."""
+    import itertools
+
+    from swarmshaper.analysis.metrics import corner_reference
+
+    centre = np.array([2.0, -1.0])
+    ang = np.array([0.1, 1.7, 3.2, 4.9])
+    corners = centre + 3.0 * np.column_stack([np.cos(ang), np.sin(ang)])
+    turned = centre + 3.0 * np.column_stack([np.cos(ang + 0.8), np.sin(ang + 0.8)])
+    assert corner_reference(turned[[2, 0, 3, 1]], corners, centre) == pytest.approx(0.0, abs=1e-6)
+
+    rng = np.random.default_rng(3)
+    starts = centre + rng.uniform(-6.0, 6.0, (4, 2))
+    best = np.inf
+    for t in np.linspace(0.0, 2.0 * np.pi, 20000, endpoint=False):
+        c, s = np.cos(t), np.sin(t)
+        k = (corners - centre) @ np.array([[c, s], [-s, c]]) + centre
+        for perm in itertools.permutations(range(4)):
+            best = min(best, float(np.hypot(*(starts - k[list(perm)]).T).sum()))
+    got = corner_reference(starts, corners, centre)
+    assert got <= best + 1e-9 and got == pytest.approx(best, abs=1e-3)
+    assert corner_reference(np.empty((0, 2)), np.empty((0, 2)), centre) is None

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmshaper.analysis.metrics import lattice_metrics, run_metrics
+from swarmshaper.analysis.metrics import corner_reference, lattice_metrics, run_metrics
 from swarmshaper.build import build_simulation, seeds, start_positions
 from swarmshaper.engine.recorder import Recording
 from swarmshaper.scenario import Scenario, load_scenario
@@ -181,6 +181,15 @@ def result_of(scenario: Scenario, sim: Any, out: Any = None) -> RunResult:
     elif "leader_follower" in out.measures:  # Chapter 5: cornering the leaders
         extra = _no_formation_metrics(x["path_lengths"], summ)
         extra["outcome"] = "cornered" if summ["formation_reached"] else "not-cornered"
+        lf = out.measures["leader_follower"]
+        fol = np.isin(x["final_uids"], lf.follower_uids)
+        if lf.centre is not None and fol.any():
+            ref = corner_reference(x["start_positions"][fol], lf.kappa, lf.centre)
+            if ref is not None:
+                total = float(x["path_lengths"][fol].sum())
+                extra["reference_path_length"] = ref
+                extra["path_ratio"] = total / ref if ref > 0 else None
+                extra["reference_method"] = "corners-turned"
         ferr = None
         converged = bool(summ["formation_reached"])
     else:  # no formation to reach (a path follower): the goal is the objective

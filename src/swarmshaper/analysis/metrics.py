@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment, minimize_scalar
 from scipy.spatial import cKDTree
 
 from swarmshaper.analysis.connectivity import link_connectivity, theorem_2_3_3
@@ -235,3 +236,54 @@ def _distinct_sites(
         extra = np.asarray(left, dtype=np.intp)
         reach *= 2.0
     return out
+
+
+def corner_reference(
+    starts: np.ndarray, corners: np.ndarray, centre: np.ndarray, grid: int = 720
+) -> float | None:
+    """Least total straight-line travel from the followers' starts to the final
+    corner set turned about the leader centroid (Chapter 5's centralised reference).
+
+    The leaders stand still, so the polygon cannot move, but it may turn: every
+    turn of the corners about ``centre`` is also a polygon of the chosen
+    corner range.  The turn is searched on a grid of ``grid`` angles and then
+    refined around the best one; each angle is an exact assignment.
+
+    Parameters
+    ----------
+    starts
+        ``(f, 2)`` follower start positions.
+    corners
+        ``(f, 2)`` the followers' final desired points.
+    centre
+        ``(2,)`` the leader centroid.
+
+    Returns
+    -------
+    float or None
+        None when there is nothing to assign (no follower, or a corner undefined).
+    """
+    s = np.asarray(starts, dtype=float).reshape(-1, 2)
+    k = np.asarray(corners, dtype=float).reshape(-1, 2) - np.asarray(centre, dtype=float)
+    if s.shape[0] == 0 or s.shape != k.shape or not np.all(np.isfinite(k)):
+        return None
+    rel = s - np.asarray(centre, dtype=float)
+
+    def cost(theta: float) -> float:
+        c, sn = np.cos(theta), np.sin(theta)
+        turned = k @ np.array([[c, sn], [-sn, c]])
+        d = np.hypot(*(rel[:, None, :] - turned[None, :, :]).transpose(2, 0, 1))
+        r, col = linear_sum_assignment(d)
+        return float(d[r, col].sum())
+
+    thetas = np.linspace(0.0, 2.0 * np.pi, grid, endpoint=False)
+    values = np.array([cost(t) for t in thetas])
+    best = int(np.argmin(values))
+    step = 2.0 * np.pi / grid
+    fine = minimize_scalar(
+        cost,
+        bounds=(thetas[best] - step, thetas[best] + step),
+        method="bounded",
+        options={"xatol": 1e-9},
+    )
+    return float(min(values[best], fine.fun))

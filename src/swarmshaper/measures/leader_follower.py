@@ -112,14 +112,20 @@ class LeaderFollowerMeasure(Measure):
         self.errors = np.empty(0)
         self.angles = np.empty(0)
         self.follower_uids = np.empty(0, dtype=np.int64)
+        #: the followers' last desired points ``(f, 2)`` and the leader centroid
+        self.kappa = np.empty((0, 2))
+        self.centre: np.ndarray | None = None
 
     def observe(self, frame: Frame) -> None:
         w: World = frame.world
         x = w.positions
         radius = w.radius
         self._bodies(w, x, radius)
-        _, err, ang = corner_errors(x, w.role, self.corners, self.sensing_range)
+        kappa, err, ang = corner_errors(x, w.role, self.corners, self.sensing_range)
         fol = w.role == role_code("follower")
+        lead = x[w.role == role_code("leader")]
+        self.kappa = kappa
+        self.centre = lead.mean(axis=0) if lead.shape[0] else None
         self.follower_uids = w.uid[fol].copy()
         self.errors, self.angles = err, ang
         r = float(radius[fol].max(initial=0.0))
