@@ -86,6 +86,8 @@ AVOID = EXAMPLE.replace(_SAFETY, "[avoidance]\nmethod = METHOD\n")
             _sub("[stop]", '[protocol_options]\nupdate = "sometimes"\n[stop]'),
             "protocol_options.update",
         ),
+        (_sub("bounds = [", "border = [0.0, 0.0, 1.0, 1.0]\nbounds = ["), "arena.border"),
+        (_sub("bounds = [-10.0", 'border = "x"\n# [-10.0'), "arena.border"),
     ],
 )
 def test_bad_ch5_input_is_one_line_and_exit_2(tmp_path, text, field):
@@ -116,3 +118,18 @@ def test_leaders_refused_for_other_protocols(tmp_path):
     )
     assert p.returncode == 2
     assert "leaders" in p.stderr and "has no leaders" in p.stderr
+
+
+def test_arena_border_is_the_same_walls_as_bounds(tmp_path):
+    """``[arena] border`` (the Chapter 5 spelling) gives the run of ``bounds``."""
+    from swarmshaper.runner import run
+    from swarmshaper.scenario import load_scenario
+
+    a = tmp_path / "bounds.toml"
+    b = tmp_path / "border.toml"
+    a.write_text(EXAMPLE)
+    b.write_text(_sub("bounds = [", "border = ["))
+    ra, rb = run(load_scenario(a)).metrics, run(load_scenario(b)).metrics
+    assert load_scenario(b).arena == (-10.0, -10.0, 10.0, 10.0)
+    for key in ("t_formation", "total_path_length", "min_separation", "collisions"):
+        assert ra[key] == rb[key]

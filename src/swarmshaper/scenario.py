@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import Field, ValidationError
+from pydantic import AliasChoices, Field, ValidationError
 
 from swarmshaper import formations as fm
 from swarmshaper.engine.adapters import ADAPTERS
@@ -136,7 +136,8 @@ class RecordModel(StrictModel):
 
 
 class ArenaModel(StrictModel):
-    bounds: Bounds
+    # ``border`` is the Chapter 5 spelling of the same walls (one of the two, not both)
+    bounds: Bounds = Field(validation_alias=AliasChoices("bounds", "border"))
 
 
 class JoinModel(StrictModel):
