@@ -555,13 +555,11 @@ def _events(
             _check_coords(pos, f"{f}.join.positions")
             r = radius if ev.join.radius is None else ev.join.radius
             if r > 0 and pos.shape[0] > 1:
-                d = np.hypot(*(pos[:, None] - pos[None]).transpose(2, 0, 1))
-                np.fill_diagonal(d, np.inf)
-                i, j = np.unravel_index(int(np.argmin(d)), d.shape)
-                if d[i, j] < 2 * r:
+                i, j, gap = _closest_pair(pos)
+                if gap < 2 * r:
                     raise InputError(
                         f"{f}.join.positions[{max(i, j)}]",
-                        f"lies on another joining robot ({d[i, j]:.3g} m apart, bodies need "
+                        f"lies on another joining robot ({gap:.3g} m apart, bodies need "
                         f"{2 * r:.3g} m)",
                     )
             out.append(Join(ev.t, pos, ev.join.radius, ev.join.heading))
@@ -931,16 +929,22 @@ def _avoidance(
     return (spec, *safety), ["avoidance", *fields]
 
 
-def _no_overlap(p: np.ndarray, r: float, field: str) -> None:
-    if p.shape[0] < 2:
-        return
+def _closest_pair(p: np.ndarray) -> tuple[int, int, float]:
+    """The closest two of the points ``p`` (``(m, 2)``, m >= 2): rows and distance."""
     d = np.hypot(*(p[:, None] - p[None]).transpose(2, 0, 1))
     np.fill_diagonal(d, np.inf)
     i, j = np.unravel_index(int(np.argmin(d)), d.shape)
-    if d[i, j] < 2 * r:
+    return int(i), int(j), float(d[i, j])
+
+
+def _no_overlap(p: np.ndarray, r: float, field: str) -> None:
+    if p.shape[0] < 2:
+        return
+    i, j, gap = _closest_pair(p)
+    if gap < 2 * r:
         raise InputError(
             f"{field}[{max(i, j)}]",
-            f"overlaps {field.split('.')[0]} {min(i, j)} ({d[i, j]:.3g} m apart, "
+            f"overlaps {field.split('.')[0]} {min(i, j)} ({gap:.3g} m apart, "
             f"bodies need {2 * r:.3g} m)",
         )
 

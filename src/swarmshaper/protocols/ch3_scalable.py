@@ -970,17 +970,12 @@ class Ch3Options(StrictModel):
         own clock of activations) between two protocol runs of a robot; a
         change seen sooner waits for the interval to pass.  0 (the default)
         runs at every change.
-    quiet_interval
-        Time (s, on the same clock) between two checks of an activation with
-        nothing to re-plan (``ch3-scalable-plus``: the stall test of the grain
-        repair).  0 (the default) checks at every activation.
     """
 
     compactness: Literal["empty", "spread"] = "empty"
     step0_triples: Literal["reference", "own"] = "reference"
     trigger: Literal["every-step", "neighbours-changed"] = "every-step"
     min_interval: NonNegative = 0.0
-    quiet_interval: NonNegative = 0.0
 
 
 def _samples(interval: float, dt: float) -> int:
@@ -1015,9 +1010,9 @@ class _Ch3Base(Brain):
             adjacency=getattr(self.options, "adjacency", "range"),
         )
         self.every_step = self.options.trigger == "every-step"
-        interval = float(self.options.min_interval)  # both on the robot's clock of activations
-        self.hold = _samples(interval, context.dt)
-        self.quiet_hold = _samples(float(self.options.quiet_interval), context.dt)
+        # both counted in samples of the robot's own clock of activations
+        self.hold = _samples(float(self.options.min_interval), context.dt)
+        self.quiet_hold = _samples(float(getattr(self.options, "quiet_interval", 0.0)), context.dt)
 
     def triggered(self, batch: ViewBatch, rng: np.random.Generator) -> np.ndarray:
         # "neighbours-changed" is judged in decide(): only the memory knows the last set
@@ -1047,9 +1042,15 @@ class _Ch3Base(Brain):
         sig = int(label_signature(view.neighbour_ids)[0])
         memory.ticks += 1
         if not self.every_step and memory.runs:
-            if sig == memory.signature or memory.ticks - memory.last_tick < self.hold:
+            if sig == memory.signature or self._holding(memory):
+                if self.quiet_hold and memory.ticks % self.quiet_hold:
+                    return _NONE
                 return self._quiet(view, memory)
         return self._run(view, memory, sig)
+
+    def _holding(self, memory: Ch3Memory) -> bool:
+        """Whether ``min_interval`` has not passed since the robot's last run."""
+        return memory.runs > 0 and memory.ticks - memory.last_tick < self.hold
 
     def decide_batch(
         self, batch: ViewBatch, rows: np.ndarray, memories: list[Any], workspace: Workspace
@@ -1073,7 +1074,7 @@ class _Ch3Base(Brain):
             m.ticks += 1
             ticks[idx] = m.ticks
             old[idx] = m.signature if m.runs else -2
-            wait[idx] = m.runs > 0 and m.ticks - m.last_tick < self.hold
+            wait[idx] = self._holding(m)
         out = [_NONE] * rows.size
         moved = (sig[rows] != old) & ~wait
         quiet = ~moved
@@ -1159,6 +1160,9 @@ class PlusOptions(Ch3Options):
     phase_width: NonNegative = 2.5
     stall_speed: NonNegative = 0.5
     site_weight: NonNegative = 3.0
+    #: time (s, on the robot's clock) between two stall tests of the grain repair
+    #: on activations with nothing to re-plan; 0 tests at every activation
+    quiet_interval: NonNegative = 0.0
 
 
 @PROTOCOLS.register("ch3-scalable-plus")
@@ -1277,7 +1281,7 @@ class ScalablePlusProtocol(_Ch3Base):
         return self.command_of(np.zeros(rows.size, dtype=np.intp), phi, 1)[0]
 
     def _quiet(self, view: LocalView, memory: Ch3Memory) -> Decision:
-        if self.grain is None or (self.quiet_hold and memory.ticks % self.quiet_hold):
+        if self.grain is None:
             return _NONE
         d = view.displacements
         if d.shape[0] == 0 or not self.grain.bad_links(d).any():
