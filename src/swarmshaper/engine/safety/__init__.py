@@ -36,12 +36,18 @@ class SafetyContext:
         ``(m, 2)`` the objective map (map-point brains), or ``(0, 2)``.
     radius
         The robots' body radius (m), 0 for points.
+    wheel_base
+        Two-wheeled robots: the distance between the wheels (m), else None.
+    max_wheel_speed
+        Two-wheeled robots: the wheel speed limit (m/s), None for none.
     """
 
     sensing_range: float
     dt: float
     formation: np.ndarray
     radius: float = 0.0
+    wheel_base: float | None = None
+    max_wheel_speed: float | None = None
 
 
 class SafetyStage:
@@ -80,4 +86,9 @@ class SafetyStage:
 
 SAFETY: Registry[type[SafetyStage]] = Registry("safety stage", "safety.stage")
 
-from swarmshaper.engine.safety import anchor_guard, heading_cones, separation  # noqa: E402, F401
+from swarmshaper.engine.safety import (  # noqa: E402, F401
+    anchor_guard,
+    barrier,
+    heading_cones,
+    separation,
+)

@@ -1,0 +1,389 @@
+"""Decentralised barrier certificates for two-wheeled robots (a projection-point QP).
+
+The formulation is that of the unicycle barrier certificates of the
+Robotarium's ``rps`` library (``create_uni_barrier_certificate_with_boundary``),
+made decentralised: each robot solves its own two-variable QP from its own
+view.
+
+Projection point.  A two-wheeled robot at ``x`` with heading ``th`` is not
+a single integrator, but the point ``p = x + l e`` a distance ``l`` ahead of
+the axle is (``e = [cos th, sin th]``, ``e_perp = [-sin th, cos th]``)::
+
+    pdot = [[cos th, -l sin th], [sin th, l cos th]] [v, omega]      (1)
+
+so ``v = e . u`` and ``omega = e_perp . u / l`` for ``u = pdot``.  The wheel
+command ``[v_l, v_r]`` of (6.1) is ``v = (v_l + v_r) / 2``,
+``omega = (v_r - v_l) / b`` (``b`` the wheel base; heading counter-clockwise,
+a faster right wheel turns the robot left), and back
+``v_l = v - omega b / 2``, ``v_r = v + omega b / 2``.
+
+Obstacles.  Robot i senses the displacements ``c`` from its body centre to
+the body centres of the robots within the avoidance range R' (followers and
+leaders alike) and to the nearest point of each wall within R'.  It does not
+know another robot's heading, hence not its projection point, so each
+obstacle point ``c`` is taken as seen from i's *own* projection point,
+``d = c - l e``, with the safety distance enlarged by ``l``:
+``D = r_i + r_j + margin + l`` for a robot, ``D = r_i + margin + l`` for a
+wall point, and::
+
+    h = |d|^2 - D^2.                                                 (2)
+
+``h >= 0`` keeps the bodies apart: ``|c| >= |d| - l >= D - l`` (triangle
+inequality), the sum of radii plus the margin.  (The centralised ``rps``
+form enlarges the distance by ``2 l`` and compares the two projection
+points; with the other's heading unknown we compare i's projection point
+with the other's centre, hence ``l`` once.)
+
+Constraints.  With the obstacle still, ``hdot = -2 d . u``; the barrier
+condition ``hdot >= -gamma h`` is::
+
+    2 d . u <= s gamma h                                             (3)
+
+with share ``s = 1/2`` for a robot (the pairwise constraint is shared: each
+robot takes half of it, the decentralised split of the centralised
+``-2 d_ij^T (u_i - u_j) <= gamma h_ij``, whose ``d_ij = x_i - x_j`` is our
+``-d``) and ``s = 1`` for a wall point (walls do not move).  The split is
+exact when both robots of a pair see the same pair of points; here each
+sees the other's centre, so it is the usual decentralised reading, not a
+proof.  The speed bound on ``u`` is the wheel limit itself, four linear
+rows ``|e . u -+ (b / 2 l) e_perp . u| <= v_max`` (``|v_l|, |v_r| <= v_max``
+by (1)).  The QP is::
+
+    minimise |u - u_nom|^2  subject to (3) for every obstacle and the wheel rows,   (4)
+
+``u_nom`` the brain's command by (1) (first scaled into the wheel limit
+the way the plant scales it, same factor on both wheels).  A robot with no
+obstacle within R', or whose nominal already satisfies every row, keeps its
+command as it is (the QP's answer would be ``u_nom``); otherwise ``u`` is
+mapped back to wheels and clipped to the wheel limit.  An infeasible QP
+(bodies already inside ``D`` from two sides, or an obstacle exactly at the
+projection point) brakes the robot, wheels to 0, and is counted in
+:attr:`BarrierCertificates.stats`.
+
+Solvers (``solver``): ``"exact-2d"`` solves every robot's (4) in closed form
+by enumeration of the active set (the optimum of a strictly convex QP in two
+variables is the unconstrained minimum, a projection on one row's line or the
+vertex of two rows; the feasible candidate nearest ``u_nom`` is the optimum),
+vectorised over robots with each robot's rows padded to the largest count in
+the step; ``"daqp-direct"`` calls DAQP's own ``daqp.solve``; ``"daqp"``,
+``"quadprog"``, ``"osqp"`` and ``"clarabel"`` go through
+``qpsolvers.solve_qp``.  All give the same ``u`` within their tolerances
+(tests/test_barrier.py); docs/PERFORMANCE.md compares their costs.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numpy as np
+
+from swarmshaper.engine.safety import SAFETY, SafetyStage
+from swarmshaper.options import NonNegative, Positive, StrictModel
+
+__all__ = [
+    "BarrierCertificates",
+    "BarrierOptions",
+    "nominal_u",
+    "solve_exact_2d",
+    "u_to_wheels",
+]
+
+_TINY = 1e-12
+#: a row holds when ``a . u <= b + _FEAS_TOL (1 + |b|)`` (rows are unit normals)
+_FEAS_TOL = 1e-9
+#: largest batch of robots solved at once by ``exact-2d`` (bounds the memory)
+_CHUNK = 256
+
+Solver = Literal["exact-2d", "daqp-direct", "daqp", "quadprog", "osqp", "clarabel"]
+
+
+class BarrierOptions(StrictModel):
+    """``range``: the avoidance range R' (m; default four body radii, as the
+    cones); ``margin`` (m) added to the sum of radii; ``gamma`` (1/s): the
+    barrier gain of (3); ``projection``: l (m; default half the body radius);
+    ``solver``: the QP solver (module docstring); ``borders``: avoid the walls
+    the ``borders`` sensor reports."""
+
+    range: Positive | None = None
+    margin: NonNegative = 0.0
+    gamma: Positive = 4.0
+    projection: Positive | None = None
+    solver: Solver = "exact-2d"
+    borders: bool = True
+
+
+def nominal_u(
+    wheels: np.ndarray, e: np.ndarray, wheel_base: float, projection: float
+) -> np.ndarray:
+    """``(n, 2)`` projection-point velocities (1) of wheel commands ``(n, 2)``.
+
+    ``e`` ``(n, 2)`` are the unit headings.
+    """
+    v = 0.5 * (wheels[:, 0] + wheels[:, 1])
+    omega = (wheels[:, 1] - wheels[:, 0]) / wheel_base
+    lw = projection * omega
+    return np.stack([v * e[:, 0] - lw * e[:, 1], v * e[:, 1] + lw * e[:, 0]], axis=1)
+
+
+def u_to_wheels(u: np.ndarray, e: np.ndarray, wheel_base: float, projection: float) -> np.ndarray:
+    """``(n, 2)`` wheel speeds ``[v_l, v_r]`` of projection-point velocities, inverting (1)."""
+    v = u[:, 0] * e[:, 0] + u[:, 1] * e[:, 1]
+    omega = (u[:, 1] * e[:, 0] - u[:, 0] * e[:, 1]) / projection
+    half = 0.5 * wheel_base * omega
+    return np.stack([v - half, v + half], axis=1)
+
+
+def solve_exact_2d(
+    A: np.ndarray, b: np.ndarray, u_nom: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-form (4) for a batch: ``min |u - u_nom|^2 s.t. A u <= b`` in two variables.
+
+    Parameters
+    ----------
+    A
+        ``(k, m, 2)`` rows, unit normals (padding rows zero with ``b > 0``).
+    b
+        ``(k, m)`` right-hand sides.
+    u_nom
+        ``(k, 2)`` nominal velocities.
+
+    Returns
+    -------
+    u, ok
+        ``(k, 2)`` solutions and ``(k,)`` bool: False where no candidate is
+        feasible (the QP is infeasible; ``u`` is then 0).
+    """
+    k, m, _ = A.shape
+    # candidates: the unconstrained minimum, the projection on every row's line,
+    # the vertex of every pair of rows (KKT with 0, 1 or 2 active rows)
+    nn = np.einsum("kmi,kmi->km", A, A)
+    viol = np.einsum("kmi,ki->km", A, u_nom) - b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        single = u_nom[:, None, :] - (viol / nn)[:, :, None] * A
+    single_ok = nn > 0.5  # unit rows; padding rows are zero
+    iu, ju = np.triu_indices(m, 1)
+    ai, aj = A[:, iu], A[:, ju]
+    bi, bj = b[:, iu], b[:, ju]
+    det = ai[..., 0] * aj[..., 1] - ai[..., 1] * aj[..., 0]
+    pair_ok = np.abs(det) > 1e-9
+    sdet = np.where(pair_ok, det, 1.0)
+    pair = np.stack(
+        [(bi * aj[..., 1] - bj * ai[..., 1]) / sdet, (ai[..., 0] * bj - aj[..., 0] * bi) / sdet],
+        axis=-1,
+    )
+    cand = np.concatenate([u_nom[:, None, :], single, pair], axis=1)  # (k, C, 2)
+    valid = np.concatenate([np.ones((k, 1), bool), single_ok, pair_ok], axis=1)
+    cand = np.where(valid[..., None], cand, 0.0)
+    lhs = np.einsum("kmi,kci->kcm", A, cand)
+    feas = np.all(lhs <= (b + _FEAS_TOL * (1.0 + np.abs(b)))[:, None, :], axis=2) & valid
+    dist = np.einsum("kci,kci->kc", cand - u_nom[:, None, :], cand - u_nom[:, None, :])
+    dist = np.where(feas, dist, np.inf)
+    best = np.argmin(dist, axis=1)
+    ok = np.isfinite(dist[np.arange(k), best])
+    u = np.where(ok[:, None], cand[np.arange(k), best], 0.0)
+    return u, ok
+
+
+def _solve_one(solver: str, A: np.ndarray, b: np.ndarray, u_nom: np.ndarray) -> np.ndarray | None:
+    """(4) for one robot with a general QP solver; None when it finds no solution."""
+    P = np.eye(2)
+    q = -u_nom  # |u - u_nom|^2 / 2 = u^T u / 2 - u_nom^T u + const
+    try:
+        if solver == "daqp-direct":
+            import daqp
+
+            x, _, flag, _ = daqp.solve(
+                P, np.ascontiguousarray(q), np.ascontiguousarray(A), np.ascontiguousarray(b)
+            )
+            return np.asarray(x, dtype=float) if flag >= 1 else None
+        from qpsolvers import solve_qp
+
+        kw: dict[str, Any] = {}
+        if solver == "osqp":
+            kw = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 20000}
+        x = solve_qp(P, q, G=A, h=b, solver=solver, **kw)
+    except (ValueError, ArithmeticError):  # quadprog: "constraints are inconsistent"
+        return None
+    if x is None or not np.all(np.isfinite(x)):
+        return None
+    return np.asarray(x, dtype=float)
+
+
+@SAFETY.register("barrier-certificates")
+class BarrierCertificates(SafetyStage):
+    """Decentralised unicycle barrier certificates on the projection point (module docstring).
+
+    :attr:`stats` counts, over the stage's life, ``qp`` (robots whose nominal
+    broke a row, so that (4) was solved) and ``infeasible`` (of those, the
+    ones braked because (4) had no solution).
+    """
+
+    name = "barrier-certificates"
+    Options = BarrierOptions
+    acts_on = "wheels"
+
+    def __init__(self, context, options=None) -> None:
+        super().__init__(context, options)
+        if context.wheel_base is None:
+            raise ValueError(
+                "the barrier-certificates stage needs SafetyContext.wheel_base (two-wheeled robots)"
+            )
+        if self.avoidance_range <= 0.0:
+            raise ValueError("the barrier-certificates stage needs a range or a body radius")
+        if self.projection <= 0.0:
+            raise ValueError("the barrier-certificates stage needs a projection or a body radius")
+        self.stats = {"qp": 0, "infeasible": 0}
+
+    @property
+    def avoidance_range(self) -> float:
+        """R' (m)."""
+        o = self.options
+        return 4.0 * float(self.context.radius) if o.range is None else float(o.range)
+
+    @property
+    def projection(self) -> float:
+        """l (m)."""
+        o = self.options
+        return 0.5 * float(self.context.radius) if o.projection is None else float(o.projection)
+
+    def rows(self, batch, e: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every robot's obstacle rows (3), normalised, vectorised over the batch.
+
+        Returns
+        -------
+        row, A, b
+            ``(K,)`` the robot each row belongs to (sorted), ``(K, 2)`` unit
+            normals (zero where the obstacle sits on the projection point) and
+            ``(K,)`` right-hand sides.
+        """
+        o = self.options
+        n = batch.n
+        r = float(self.context.radius)
+        l_ = self.projection
+        gamma = float(o.gamma)
+        rng_ = self.avoidance_range
+        owners = [np.repeat(np.arange(n), np.diff(batch.offsets))]
+        points = [batch.displacements]
+        dsafe = [np.full(owners[0].size, 2.0 * r + o.margin + l_)]
+        share = [np.full(owners[0].size, 0.5)]  # each robot of a pair takes half of (3)
+        off = batch.extra.get("border_offsets") if o.borders else None
+        if off is not None:
+            w_own = np.repeat(np.arange(n), np.diff(off))
+            owners.append(w_own)
+            points.append(batch.extra["borders"])
+            dsafe.append(np.full(w_own.size, r + o.margin + l_))
+            share.append(np.ones(w_own.size))  # walls do not move: the whole of (3)
+        own = np.concatenate(owners)
+        c = np.concatenate(points).reshape(-1, 2)
+        ds = np.concatenate(dsafe)
+        sh = np.concatenate(share)
+        near = np.hypot(c[:, 0], c[:, 1]) <= rng_
+        own, c, ds, sh = own[near], c[near], ds[near], sh[near]
+        order = np.argsort(own, kind="stable")
+        own, c, ds, sh = own[order], c[order], ds[order], sh[order]
+        d = c - l_ * e[own]  # from the own projection point (2)
+        nd = np.hypot(d[:, 0], d[:, 1])
+        h = nd * nd - ds * ds
+        good = nd > _TINY
+        scale = np.where(good, 2.0 * nd, 1.0)
+        A = np.where(good[:, None], 2.0 * d / scale[:, None], 0.0)  # 2 d . u <= s gamma h (3)
+        b = sh * gamma * h / scale
+        return own, A, b
+
+    def _wheel_rows(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(k, 4, 2)`` unit rows and ``(k, 4)`` bounds of ``|v_l|, |v_r| <= v_max`` by (1)."""
+        vmax = self.context.max_wheel_speed
+        k_ = 0.5 * float(self.context.wheel_base) / self.projection
+        ep = np.stack([-e[:, 1], e[:, 0]], axis=1)
+        right = e + k_ * ep  # v_r = (e + k e_perp) . u
+        left = e - k_ * ep  # v_l = (e - k e_perp) . u
+        norm = np.sqrt(1.0 + k_ * k_)
+        A = np.stack([right, -right, left, -left], axis=1) / norm
+        b = np.full(A.shape[:2], float(vmax) / norm)
+        return A, b
+
+    def apply(self, batch, command, rng):
+        if batch.heading is None:
+            raise ValueError("the barrier-certificates stage needs two-wheeled robots")
+        n = batch.n
+        command = np.asarray(command, dtype=float)
+        out = np.array(command, copy=True)
+        changed = np.zeros(n, dtype=bool)
+        if n == 0:
+            return out, changed
+        base = float(self.context.wheel_base)
+        l_ = self.projection
+        vmax = self.context.max_wheel_speed
+        head = np.asarray(batch.heading, dtype=float)
+        e = np.stack([np.cos(head), np.sin(head)], axis=1)
+        own, A, b = self.rows(batch, e)
+        if own.size == 0:
+            return out, changed
+        # the nominal, scaled into the wheel limit as the plant scales it
+        nom = command
+        if vmax is not None:
+            peak = np.abs(command).max(axis=1)
+            over = peak > vmax
+            if over.any():
+                nom = command.copy()
+                nom[over] *= (vmax / peak[over])[:, None]
+        u_nom = nominal_u(nom, e, base, l_)
+        # rows the nominal breaks; robots that break none keep their command
+        lhs = np.einsum("ki,ki->k", A, u_nom[own])
+        broken = lhs > b + _FEAS_TOL * (1.0 + np.abs(b))
+        robots = np.unique(own[broken])
+        if robots.size == 0:
+            return out, changed
+        counts = np.bincount(own, minlength=n)
+        starts = np.zeros(n + 1, dtype=np.intp)
+        np.cumsum(counts, out=starts[1:])
+        u, ok = self._solve(robots, own, A, b, starts, counts, u_nom, e)
+        wheels = u_to_wheels(u, e[robots], base, l_)
+        if vmax is not None:
+            wheels = np.clip(wheels, -vmax, vmax)
+        wheels[~ok] = 0.0  # infeasible: brake
+        self.stats["qp"] += int(robots.size)
+        self.stats["infeasible"] += int(np.count_nonzero(~ok))
+        out[robots] = wheels
+        diff = np.abs(out - command).max(axis=1)
+        changed = diff > 1e-9 * (1.0 + np.abs(command).max(axis=1))
+        return out, changed
+
+    def _solve(self, robots, own, A, b, starts, counts, u_nom, e):
+        """(4) for the given robots: ``(k, 2)`` solutions and ``(k,)`` feasibility."""
+        vmax = self.context.max_wheel_speed
+        solver = self.options.solver
+        k = robots.size
+        u = np.zeros((k, 2))
+        ok = np.zeros(k, dtype=bool)
+        wA, wb = self._wheel_rows(e[robots]) if vmax is not None else (None, None)
+        if solver == "exact-2d":
+            for s in range(0, k, _CHUNK):
+                idx = np.arange(s, min(k, s + _CHUNK))
+                rr = robots[idx]
+                c = counts[rr]
+                m = int(c.max())
+                # pad every robot's rows to m: zero rows with b = 1 always hold
+                pos = np.arange(m)[None, :]
+                take = starts[rr][:, None] + pos
+                mask = pos < c[:, None]
+                take = np.where(mask, take, 0)
+                Ak = np.where(mask[..., None], A[take], 0.0)
+                bk = np.where(mask, b[take], 1.0)
+                if wA is not None:
+                    Ak = np.concatenate([Ak, wA[idx]], axis=1)
+                    bk = np.concatenate([bk, wb[idx]], axis=1)
+                u[idx], ok[idx] = solve_exact_2d(Ak, bk, u_nom[rr])
+            return u, ok
+        for t, r in enumerate(robots.tolist()):
+            a0, a1 = int(starts[r]), int(starts[r + 1])
+            Ar, br = A[a0:a1], b[a0:a1]
+            if np.any((np.abs(Ar).sum(axis=1) == 0.0) & (br < 0.0)):
+                continue  # an obstacle on the projection point: no u helps
+            if wA is not None:
+                Ar = np.concatenate([Ar, wA[t]])
+                br = np.concatenate([br, wb[t]])
+            x = _solve_one(solver, Ar, br, u_nom[r])
+            if x is not None and np.all(Ar @ x <= br + 1e-6 * (1.0 + np.abs(br))):
+                u[t], ok[t] = x, True
+        return u, ok
