@@ -73,6 +73,7 @@ the step; ``"daqp-direct"`` calls DAQP's own ``daqp.solve``; ``"daqp"``,
 
 from __future__ import annotations
 
+import warnings
 from typing import Any, Literal
 
 import numpy as np
@@ -106,7 +107,7 @@ class BarrierOptions(StrictModel):
 
     range: Positive | None = None
     margin: NonNegative = 0.0
-    gamma: Positive = 4.0
+    gamma: Positive = 2.0
     projection: Positive | None = None
     solver: Solver = "exact-2d"
     borders: bool = True
@@ -186,7 +187,7 @@ def solve_exact_2d(
 
 def _solve_one(solver: str, A: np.ndarray, b: np.ndarray, u_nom: np.ndarray) -> np.ndarray | None:
     """(4) for one robot with a general QP solver; None when it finds no solution."""
-    P = np.eye(2)
+    P: Any = np.eye(2)
     q = -u_nom  # |u - u_nom|^2 / 2 = u^T u / 2 - u_nom^T u + const
     try:
         if solver == "daqp-direct":
@@ -199,9 +200,16 @@ def _solve_one(solver: str, A: np.ndarray, b: np.ndarray, u_nom: np.ndarray) -> 
         from qpsolvers import solve_qp
 
         kw: dict[str, Any] = {}
+        G: Any = A
+        if solver in ("osqp", "clarabel"):  # sparse solvers: give them CSC matrices
+            from scipy.sparse import csc_matrix
+
+            P, G = csc_matrix(P), csc_matrix(A)
         if solver == "osqp":
-            kw = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 20000}
-        x = solve_qp(P, q, G=A, h=b, solver=solver, **kw)
+            kw = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000}
+        with warnings.catch_warnings():  # an infeasible QP is expected, and counted
+            warnings.simplefilter("ignore")
+            x = solve_qp(P, q, G=G, h=b, solver=solver, **kw)
     except (ValueError, ArithmeticError):  # quadprog: "constraints are inconsistent"
         return None
     if x is None or not np.all(np.isfinite(x)):

@@ -1,0 +1,336 @@
+"""The barrier-certificates safety stage (decentralised projection-point QP, two-wheeled)."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from swarmshaper.build import build_simulation
+from swarmshaper.engine.brain import Brain, BrainContext
+from swarmshaper.engine.dynamics.two_wheeled import TwoWheeled
+from swarmshaper.engine.localview import ViewBatch
+from swarmshaper.engine.safety import SAFETY, SafetyContext
+from swarmshaper.engine.safety.barrier import solve_exact_2d
+from swarmshaper.engine.sensors import SENSORS
+from swarmshaper.engine.sensors.neighbours import SensingParams
+from swarmshaper.engine.simulation import EngineParams, Simulation
+from swarmshaper.engine.stop import StopParams
+from swarmshaper.runner import result_of
+from swarmshaper.scenario import scenario_from_dict
+from swarmshaper.tomlfile import read_toml
+
+ROOT = Path(__file__).resolve().parents[1]
+R = 0.5  # body radius
+BASE = 1.0  # wheel base
+VMAX = 1.0
+DT = 0.05
+SOLVERS = ("exact-2d", "daqp-direct", "daqp", "quadprog", "osqp", "clarabel")
+CLS = SAFETY.get("barrier-certificates")
+
+
+def _stage(wheel_base=BASE, vmax=VMAX, **opts):
+    ctx = SafetyContext(20.0, DT, np.zeros((0, 2)), R, wheel_base=wheel_base, max_wheel_speed=vmax)
+    return CLS(ctx, CLS.Options(**opts))
+
+
+def _batch(rows):
+    """A ViewBatch from per-row (neighbour displacements, wall displacements, heading, wheels)."""
+    disp, walls, off, woff = [], [], [0], [0]
+    for d, w, _, _ in rows:
+        disp.extend(d)
+        walls.extend(w)
+        off.append(len(disp))
+        woff.append(len(walls))
+    n, e = len(rows), len(disp)
+    return ViewBatch(
+        uid=np.arange(n),
+        offsets=np.array(off),
+        observer=np.repeat(np.arange(n), np.diff(off)),
+        displacements=np.array(disp, float).reshape(-1, 2),
+        neighbour_ids=np.arange(e),
+        messages=np.full(e, -1),
+        own_claims=np.full(n, -1),
+        neighbour_roles=np.full(e, 2, np.int8),
+        heading=np.array([r[2] for r in rows], float),
+        wheels=np.array([r[3] for r in rows], float),
+        extra={"border_offsets": np.array(woff), "borders": np.array(walls, float).reshape(-1, 2)},
+    )
+
+
+def _u_of(wheels, heading, l_):
+    """The projection-point velocity of wheel speeds, written out from (1)."""
+    v = 0.5 * (wheels[0] + wheels[1])
+    omega = (wheels[1] - wheels[0]) / BASE
+    c, s = np.cos(heading), np.sin(heading)
+    return np.array([v * c - l_ * omega * s, v * s + l_ * omega * c])
+
+
+def _constraints(neigh, walls, heading, l_, gamma, margin=0.0):
+    """``(G, h)`` of the QP written out independently: ``G u <= h``."""
+    e = np.array([np.cos(heading), np.sin(heading)])
+    G, h = [], []
+    for pts, dsafe, share in ((neigh, 2 * R + margin + l_, 0.5), (walls, R + margin + l_, 1.0)):
+        for c in pts:
+            d = np.asarray(c, float) - l_ * e
+            G.append(2 * d)
+            h.append(share * gamma * (d @ d - dsafe**2))
+    k = 0.5 * BASE / l_
+    ep = np.array([-e[1], e[0]])
+    for row in (e + k * ep, e - k * ep):  # v_r, v_l
+        G += [row, -row]
+        h += [VMAX, VMAX]
+    return np.array(G), np.array(h)
+
+
+# a fixed case: heading 0.3, driving at 0.8 m/s, two robots and a wall within R' = 2 m
+CASE_NEIGH = [[1.4, 0.3], [0.9, -1.1]]
+CASE_WALLS = [[0.0, 1.3]]
+CASE_HEAD = 0.3
+CASE_CMD = np.array([[0.8, 0.8]])
+
+
+def _case(neigh=CASE_NEIGH, walls=CASE_WALLS):
+    return _batch([(neigh, walls, CASE_HEAD, [0.8, 0.8])])
+
+
+# -- one robot's QP -----------------------------------------------------------------------
+
+
+def test_nothing_within_range_passes_the_command_unchanged():
+    st = _stage()
+    cmd = np.array([[0.7, 0.9]])
+    b = _batch([([[2.5, 0.0], [0.0, -3.0]], [[0.0, 2.2]], 0.0, [0.7, 0.9])])
+    out, hit = st.apply(b, cmd, None)
+    np.testing.assert_array_equal(out, cmd)
+    assert hit.tolist() == [False] and st.stats["qp"] == 0
+
+
+def test_a_nominal_that_breaks_no_row_passes_unchanged():
+    st = _stage()
+    cmd = np.array([[-0.5, -0.5]])  # backing away from a robot ahead
+    out, hit = st.apply(_batch([([[1.2, 0.0]], [], 0.0, [0.0, 0.0])]), cmd, None)
+    np.testing.assert_array_equal(out, cmd)
+    assert hit.tolist() == [False]
+
+
+def test_the_qp_solution_satisfies_every_row_and_is_the_optimum():
+    st = _stage(range=2.0, gamma=2.0)
+    l_ = st.projection
+    assert l_ == pytest.approx(0.25)  # half the body radius
+    out, hit = st.apply(_case(), CASE_CMD, None)
+    assert hit.tolist() == [True]
+    u = _u_of(out[0], CASE_HEAD, l_)
+    G, h = _constraints(CASE_NEIGH, CASE_WALLS, CASE_HEAD, l_, 2.0)
+    u_nom = _u_of(CASE_CMD[0], CASE_HEAD, l_)
+    assert np.any(G @ u_nom > h + 1e-6)  # the nominal breaks a row, so the test can fail
+    assert np.all(G @ u <= h + 1e-7)
+    # the optimum by an independent solver (SLSQP) on the written-out QP
+    ref = minimize(
+        lambda x: float((x - u_nom) @ (x - u_nom)),
+        np.zeros(2),
+        jac=lambda x: 2 * (x - u_nom),
+        constraints=[{"type": "ineq", "fun": lambda x: h - G @ x, "jac": lambda x: -G}],
+        method="SLSQP",
+        options={"ftol": 1e-14, "maxiter": 500},
+    )
+    assert ref.success
+    np.testing.assert_allclose(u, ref.x, atol=1e-6)
+    assert np.all(np.abs(out) <= VMAX + 1e-12)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_every_solver_gives_the_same_answer(solver):
+    ref, _ = _stage(range=2.0).apply(_case(), CASE_CMD, None)
+    st = _stage(range=2.0, solver=solver)
+    out, hit = st.apply(_case(), CASE_CMD, None)
+    assert hit.tolist() == [True] and st.stats == {"qp": 1, "infeasible": 0}
+    np.testing.assert_allclose(out, ref, atol=1e-5)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_an_infeasible_qp_brakes_and_is_counted(solver):
+    # three robots pressing from the sides and ahead, each inside the safety distance of
+    # the projection point: the side rows add up to u_x >= 0.8, the front row to u_x < 0
+    st = _stage(range=2.0, solver=solver)
+    b = _batch([([[0.0, 1.05], [0.0, -1.05], [1.05, 0.0]], [], 0.0, [0.3, 0.3])])
+    out, hit = st.apply(b, np.array([[0.5, 0.5]]), None)
+    np.testing.assert_array_equal(out, [[0.0, 0.0]])
+    assert hit.tolist() == [True] and st.stats == {"qp": 1, "infeasible": 1}
+
+
+def test_exact_2d_matches_a_general_solver_on_random_qps():
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(300, 6, 2))
+    A /= np.linalg.norm(A, axis=2, keepdims=True)
+    b = rng.uniform(-0.3, 1.0, size=(300, 6))
+    u_nom = rng.normal(scale=1.5, size=(300, 2))
+    u, ok = solve_exact_2d(A, b, u_nom)
+    from qpsolvers import solve_qp
+
+    n_ok = 0
+    for k in range(300):
+        x = solve_qp(np.eye(2), -u_nom[k], G=A[k], h=b[k], solver="quadprog")
+        assert ok[k] == (x is not None), k
+        if x is not None:
+            n_ok += 1
+            np.testing.assert_allclose(u[k], x, atol=1e-7)
+    assert 50 < n_ok < 300  # both kinds of case occur
+
+
+@pytest.mark.parametrize("neighbour", [[0.0, 0.0], [0.25, 0.0]])
+def test_zero_length_displacements_give_finite_output(neighbour):
+    # on the body centre (a zero sensed displacement), and on the projection point
+    for solver in ("exact-2d", "daqp-direct"):
+        st = _stage(solver=solver)
+        out, _ = st.apply(
+            _batch([([neighbour], [], 0.0, [0.5, 0.5])]), np.array([[0.5, 0.5]]), None
+        )
+        assert np.all(np.isfinite(out))
+    # at the projection point no velocity of that point changes h: brake
+    if neighbour == [0.25, 0.0]:
+        np.testing.assert_array_equal(out, [[0.0, 0.0]])
+
+
+def test_a_row_does_not_change_when_robots_outside_its_range_are_added():
+    st = _stage(range=2.0)
+    alone, _ = st.apply(_case(), CASE_CMD, None)
+    crowd = _batch(
+        [
+            (
+                CASE_NEIGH + [[2.1, 0.0], [-1.5, -1.5], [0.0, -2.05]],
+                CASE_WALLS,
+                CASE_HEAD,
+                [0.8, 0.8],
+            ),
+            ([[-1.4, -0.3]], [], 1.0, [0.2, 0.4]),
+            ([], [], -2.0, [0.5, 0.5]),
+        ]
+    )
+    cmd = np.vstack([CASE_CMD, [[0.3, 0.3]], [[0.5, 0.5]]])
+    out, _ = st.apply(crowd, cmd, None)
+    np.testing.assert_array_equal(out[0], alone[0])
+    np.testing.assert_array_equal(out[2], cmd[2])
+
+
+def test_rotating_the_view_and_heading_leaves_the_wheels_unchanged():
+    st = _stage(range=2.0)
+    ref, _ = st.apply(_case(), CASE_CMD, None)
+    a = 1.1
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    b = _batch(
+        [
+            (
+                (np.array(CASE_NEIGH) @ rot.T).tolist(),
+                (np.array(CASE_WALLS) @ rot.T).tolist(),
+                CASE_HEAD + a,
+                [0.8, 0.8],
+            )
+        ]
+    )
+    out, _ = st.apply(b, CASE_CMD, None)
+    np.testing.assert_allclose(out, ref, atol=1e-12)
+
+
+def test_it_needs_the_wheel_base():
+    with pytest.raises(ValueError, match="wheel_base"):
+        _stage(wheel_base=None)
+
+
+# -- runs ---------------------------------------------------------------------------------
+
+
+class _Forward(Brain):
+    """Speeds up straight ahead to 0.5 m/s (no goal of its own)."""
+
+    name = "forward"
+    command = "wheels"
+
+    def control(self, batch, memories, workspace):
+        return np.minimum(batch.wheels + 0.1, 0.5)
+
+
+def _sim(start, headings, stages, *, arena=None, t_max=20.0):
+    return Simulation(
+        np.asarray(start, float),
+        _Forward(BrainContext(sensing_range=20.0, dt=DT)),
+        sensing=SensingParams(20.0),
+        rng=np.random.default_rng(0),
+        engine=EngineParams(dt=DT, record_every=1),
+        stop=StopParams(rule="t-max", t_max=t_max),
+        dynamics=TwoWheeled(TwoWheeled.Options(wheel_base=BASE, max_wheel_speed=VMAX)),
+        safety=stages,
+        radius=R,
+        headings=np.asarray(headings, float),
+        arena=arena,
+        sensors=[SENSORS.get("borders")(None, 20.0)] if arena is not None else [],
+    )
+
+
+def _min_gap(sim):
+    gap = np.inf
+    while not sim.done:
+        sim.step()
+        x = sim.world.positions
+        gap = min(gap, float(np.hypot(*(x[1] - x[0]))) - 2 * R)
+    return gap
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.05])
+def test_head_on_robots_never_overlap_and_collide_without_the_stage(offset):
+    start, heads = [[-4.0, 0.0], [4.0, offset]], [0.0, np.pi]
+    assert _min_gap(_sim(start, heads, [])) < 0  # so that the test can fail
+    st = _stage()
+    assert _min_gap(_sim(start, heads, [st])) > 0
+    assert st.stats["qp"] > 0 and st.stats["infeasible"] == 0
+
+
+def test_translating_the_start_changes_no_relative_trajectory():
+    c = np.array([31.5, -7.25])
+    start, heads = np.array([[-4.0, 0.0], [4.0, 0.05]]), [0.0, np.pi]
+    a = _sim(start, heads, [_stage()], t_max=10.0)
+    b = _sim(start + c, heads, [_stage()], t_max=10.0)
+    while not a.done:
+        a.step()
+        b.step()
+        np.testing.assert_allclose(b.world.positions - c, a.world.positions, atol=1e-9)
+
+
+def test_a_robot_driving_at_a_wall_stops_short_of_it():
+    arena = (-10.0, -10.0, 5.0, 10.0)
+    free = _sim([[0.0, 0.0], [-8.0, 8.0]], [0.0, np.pi], [], arena=arena, t_max=15.0)
+    free.run()
+    assert free.world.positions[0, 0] > 5.0  # without the stage it drives through the wall
+    st = _stage()
+    sim = _sim([[0.0, 0.0], [-8.0, 8.0]], [0.0, np.pi], [st], arena=arena, t_max=15.0)
+    xs = []
+    while not sim.done:
+        sim.step()
+        xs.append(float(sim.world.positions[0, 0]))
+    # h >= 0 for the wall point: |p - w| >= r + l with p = x + l e, so x <= 5 - r - 2 l
+    stop = 5.0 - R - 2 * st.projection
+    assert max(xs) <= stop + 1e-9
+    assert xs[-1] > stop - 0.05  # and it got there
+    assert abs(sim.world.state[0, 3:5]).max() < 0.05
+
+
+def test_a_chapter5_team_with_barriers_has_no_collision():
+    """The 6-follower, 2-leader team whose seed 5 collides without avoidance
+    (tests/test_ch5_leader_follower.py)."""
+    raw = copy.deepcopy(read_toml(ROOT / "examples" / "ch5-leaders.toml"))
+    raw["robots"]["count"] = 6
+    raw["leaders"]["positions"] = [[-1.0, 0.0], [1.0, 0.0]]
+    raw["seed"] = 5
+    raw.pop("safety")
+    sc = scenario_from_dict(raw)
+    sim = build_simulation(sc)
+    st = _stage(range=2.0)
+    sim.safety = [st]
+    sim.reset()
+    m = result_of(sc, sim, sim.run()).metrics
+    assert m["collisions"] == 0 and m["border_violations"] == 0 and m["min_separation"] > 0
+    assert m["converged"]
+    assert st.stats["qp"] > 0
