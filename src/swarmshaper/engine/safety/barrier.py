@@ -74,6 +74,7 @@ the step; ``"daqp-direct"`` calls DAQP's own ``daqp.solve``; ``"daqp"``,
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from typing import Any, Literal
 
 import numpy as np
@@ -85,6 +86,7 @@ __all__ = [
     "BarrierCertificates",
     "BarrierOptions",
     "nominal_u",
+    "qp_solver",
     "solve_exact_2d",
     "u_to_wheels",
 ]
@@ -185,36 +187,43 @@ def solve_exact_2d(
     return u, ok
 
 
-def _solve_one(solver: str, A: np.ndarray, b: np.ndarray, u_nom: np.ndarray) -> np.ndarray | None:
-    """(4) for one robot with a general QP solver; None when it finds no solution."""
-    P: Any = np.eye(2)
-    q = -u_nom  # |u - u_nom|^2 / 2 = u^T u / 2 - u_nom^T u + const
-    try:
-        if solver == "daqp-direct":
-            import daqp
+def qp_solver(solver: str) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray | None]:
+    """A solver of (4) for one robot, ``(A, b, u_nom) -> u`` (None: no solution found).
 
-            x, _, flag, _ = daqp.solve(
-                P, np.ascontiguousarray(q), np.ascontiguousarray(A), np.ascontiguousarray(b)
-            )
+    The solver's module is imported here, once, not at each call.
+    """
+    eye = np.eye(2)
+    if solver == "daqp-direct":
+        import daqp
+
+        def direct(A: np.ndarray, b: np.ndarray, u_nom: np.ndarray) -> np.ndarray | None:
+            # |u - u_nom|^2 / 2 = u^T u / 2 - u_nom^T u + const
+            x, _, flag, _ = daqp.solve(eye, -u_nom, A, b, np.full(b.size, -1e30))
             return np.asarray(x, dtype=float) if flag >= 1 else None
-        from qpsolvers import solve_qp
 
-        kw: dict[str, Any] = {}
-        G: Any = A
-        if solver in ("osqp", "clarabel"):  # sparse solvers: give them CSC matrices
-            from scipy.sparse import csc_matrix
+        return direct
+    from qpsolvers import solve_qp
 
-            P, G = csc_matrix(P), csc_matrix(A)
-        if solver == "osqp":
-            kw = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000}
-        with warnings.catch_warnings():  # an infeasible QP is expected, and counted
-            warnings.simplefilter("ignore")
-            x = solve_qp(P, q, G=G, h=b, solver=solver, **kw)
-    except (ValueError, ArithmeticError):  # quadprog: "constraints are inconsistent"
-        return None
-    if x is None or not np.all(np.isfinite(x)):
-        return None
-    return np.asarray(x, dtype=float)
+    kw: dict[str, Any] = {}
+    sparse = solver in ("osqp", "clarabel")  # sparse solvers: give them CSC matrices
+    if sparse:
+        from scipy.sparse import csc_matrix
+    if solver == "osqp":
+        kw = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000}
+    P: Any = csc_matrix(eye) if sparse else eye
+
+    def general(A: np.ndarray, b: np.ndarray, u_nom: np.ndarray) -> np.ndarray | None:
+        try:
+            with warnings.catch_warnings():  # an infeasible QP is expected, and counted
+                warnings.simplefilter("ignore")
+                x = solve_qp(P, -u_nom, G=csc_matrix(A) if sparse else A, h=b, solver=solver, **kw)
+        except (ValueError, ArithmeticError):  # quadprog: "constraints are inconsistent"
+            return None
+        if x is None or not np.all(np.isfinite(x)):
+            return None
+        return np.asarray(x, dtype=float)
+
+    return general
 
 
 @SAFETY.register("barrier-certificates")
@@ -241,6 +250,8 @@ class BarrierCertificates(SafetyStage):
         if self.projection <= 0.0:
             raise ValueError("the barrier-certificates stage needs a projection or a body radius")
         self.stats = {"qp": 0, "infeasible": 0}
+        o = self.options
+        self._qp = None if o.solver == "exact-2d" else qp_solver(o.solver)
 
     @property
     def avoidance_range(self) -> float:
@@ -383,15 +394,16 @@ class BarrierCertificates(SafetyStage):
                     bk = np.concatenate([bk, wb[idx]], axis=1)
                 u[idx], ok[idx] = solve_exact_2d(Ak, bk, u_nom[rr])
             return u, ok
+        # an obstacle on the projection point: a zero row with a negative bound, no u helps
+        dead = np.bincount(own[~A.any(axis=1) & (b < 0.0)], minlength=starts.size - 1)
         for t, r in enumerate(robots.tolist()):
-            a0, a1 = int(starts[r]), int(starts[r + 1])
-            Ar, br = A[a0:a1], b[a0:a1]
-            if np.any((np.abs(Ar).sum(axis=1) == 0.0) & (br < 0.0)):
-                continue  # an obstacle on the projection point: no u helps
+            if dead[r]:
+                continue
+            Ar, br = A[starts[r] : starts[r + 1]], b[starts[r] : starts[r + 1]]
             if wA is not None:
                 Ar = np.concatenate([Ar, wA[t]])
                 br = np.concatenate([br, wb[t]])
-            x = _solve_one(solver, Ar, br, u_nom[r])
+            x = self._qp(Ar, br, u_nom[r])
             if x is not None and np.all(Ar @ x <= br + 1e-6 * (1.0 + np.abs(br))):
                 u[t], ok[t] = x, True
         return u, ok
