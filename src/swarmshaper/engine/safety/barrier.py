@@ -141,10 +141,19 @@ def solve_exact_2d(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Closed-form (4) for a batch: ``min |u - u_nom|^2 s.t. A u <= b`` in two variables.
 
+    The optimum of a strictly convex QP in two variables has zero, one or two
+    active rows (KKT), so it is the unconstrained minimum ``u_nom``, the
+    projection of ``u_nom`` on one row's line, or the vertex of two rows; it
+    is the feasible one of these candidates nearest ``u_nom``.  At least one
+    active row is broken by ``u_nom`` (if every active row held at ``u_nom``,
+    ``|u_nom - u*|^2 = sum lambda_i a_i . (u_nom - u*) <= 0``), so only the
+    projections on broken rows and the vertices with one broken row are
+    candidates: ``1 + v + v m`` of them for ``v`` broken rows of ``m``.
+
     Parameters
     ----------
     A
-        ``(k, m, 2)`` rows, unit normals (padding rows zero with ``b > 0``).
+        ``(k, m, 2)`` rows (padding rows zero with ``b > 0``).
     b
         ``(k, m)`` right-hand sides.
     u_nom
@@ -157,18 +166,27 @@ def solve_exact_2d(
         feasible (the QP is infeasible; ``u`` is then 0).
     """
     k, m, _ = A.shape
-    # candidates: the unconstrained minimum, the projection on every row's line,
-    # the vertex of every pair of rows (KKT with 0, 1 or 2 active rows)
-    nn = np.einsum("kmi,kmi->km", A, A)
-    viol = np.einsum("kmi,ki->km", A, u_nom) - b
+    tol = b + _FEAS_TOL * (1.0 + np.abs(b))
+    viol = np.matmul(A, u_nom[:, :, None])[..., 0] - b
+    broken = viol > tol - b
+    # the broken rows first in each robot's list
+    order = np.argsort(~broken, axis=1, kind="stable")
+    A = np.take_along_axis(A, order[..., None], axis=1)
+    b = np.take_along_axis(b, order, axis=1)
+    tol = np.take_along_axis(tol, order, axis=1)
+    viol = np.take_along_axis(viol, order, axis=1)
+    v = max(1, int(broken.sum(axis=1).max()))
+    nn = np.einsum("kmi,kmi->km", A[:, :v], A[:, :v])
+    single_ok = nn > _TINY
     with np.errstate(divide="ignore", invalid="ignore"):
-        single = u_nom[:, None, :] - (viol / nn)[:, :, None] * A
-    single_ok = nn > 0.5  # unit rows; padding rows are zero
-    iu, ju = np.triu_indices(m, 1)
+        single = (
+            u_nom[:, None, :] - (viol[:, :v] / np.where(single_ok, nn, 1.0))[..., None] * A[:, :v]
+        )
+    iu, ju = np.nonzero(np.arange(v)[:, None] < np.arange(m)[None, :])  # i < v, j > i
     ai, aj = A[:, iu], A[:, ju]
     bi, bj = b[:, iu], b[:, ju]
     det = ai[..., 0] * aj[..., 1] - ai[..., 1] * aj[..., 0]
-    pair_ok = np.abs(det) > 1e-9
+    pair_ok = np.abs(det) > 1e-9 * np.sqrt(nn[:, iu] * np.einsum("kpi,kpi->kp", aj, aj) + _TINY)
     sdet = np.where(pair_ok, det, 1.0)
     pair = np.stack(
         [(bi * aj[..., 1] - bj * ai[..., 1]) / sdet, (ai[..., 0] * bj - aj[..., 0] * bi) / sdet],
@@ -177,13 +195,14 @@ def solve_exact_2d(
     cand = np.concatenate([u_nom[:, None, :], single, pair], axis=1)  # (k, C, 2)
     valid = np.concatenate([np.ones((k, 1), bool), single_ok, pair_ok], axis=1)
     cand = np.where(valid[..., None], cand, 0.0)
-    lhs = np.einsum("kmi,kci->kcm", A, cand)
-    feas = np.all(lhs <= (b + _FEAS_TOL * (1.0 + np.abs(b)))[:, None, :], axis=2) & valid
-    dist = np.einsum("kci,kci->kc", cand - u_nom[:, None, :], cand - u_nom[:, None, :])
-    dist = np.where(feas, dist, np.inf)
+    lhs = np.matmul(cand, A.transpose(0, 2, 1))  # (k, C, m)
+    feas = np.all(lhs <= tol[:, None, :], axis=2) & valid
+    diff = cand - u_nom[:, None, :]
+    dist = np.where(feas, np.einsum("kci,kci->kc", diff, diff), np.inf)
     best = np.argmin(dist, axis=1)
-    ok = np.isfinite(dist[np.arange(k), best])
-    u = np.where(ok[:, None], cand[np.arange(k), best], 0.0)
+    rows = np.arange(k)
+    ok = np.isfinite(dist[rows, best])
+    u = np.where(ok[:, None], cand[rows, best], 0.0)
     return u, ok
 
 
@@ -209,7 +228,7 @@ def qp_solver(solver: str) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.
     if sparse:
         from scipy.sparse import csc_matrix
     if solver == "osqp":
-        kw = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000}
+        kw = {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000}
     P: Any = csc_matrix(eye) if sparse else eye
 
     def general(A: np.ndarray, b: np.ndarray, u_nom: np.ndarray) -> np.ndarray | None:
@@ -276,30 +295,30 @@ class BarrierCertificates(SafetyStage):
             ``(K,)`` right-hand sides.
         """
         o = self.options
-        n = batch.n
         r = float(self.context.radius)
         l_ = self.projection
         gamma = float(o.gamma)
-        rng_ = self.avoidance_range
-        owners = [np.repeat(np.arange(n), np.diff(batch.offsets))]
-        points = [batch.displacements]
-        dsafe = [np.full(owners[0].size, 2.0 * r + o.margin + l_)]
-        share = [np.full(owners[0].size, 0.5)]  # each robot of a pair takes half of (3)
+        r2 = self.avoidance_range**2
+        # one pass over the sensed links picks those within R'; the rest is O(rows)
+        disp = batch.displacements
+        near = np.flatnonzero(disp[:, 0] * disp[:, 0] + disp[:, 1] * disp[:, 1] <= r2)
+        parts = [(np.searchsorted(batch.offsets, near, side="right") - 1, disp[near])]
+        dsafe = [2.0 * r + o.margin + l_]
+        share = [0.5]  # each robot of a pair takes half of (3)
         off = batch.extra.get("border_offsets") if o.borders else None
         if off is not None:
-            w_own = np.repeat(np.arange(n), np.diff(off))
-            owners.append(w_own)
-            points.append(batch.extra["borders"])
-            dsafe.append(np.full(w_own.size, r + o.margin + l_))
-            share.append(np.ones(w_own.size))  # walls do not move: the whole of (3)
-        own = np.concatenate(owners)
-        c = np.concatenate(points).reshape(-1, 2)
-        ds = np.concatenate(dsafe)
-        sh = np.concatenate(share)
-        near = np.hypot(c[:, 0], c[:, 1]) <= rng_
-        own, c, ds, sh = own[near], c[near], ds[near], sh[near]
-        order = np.argsort(own, kind="stable")
-        own, c, ds, sh = own[order], c[order], ds[order], sh[order]
+            walls = batch.extra["borders"].reshape(-1, 2)
+            near = np.flatnonzero(walls[:, 0] * walls[:, 0] + walls[:, 1] * walls[:, 1] <= r2)
+            parts.append((np.searchsorted(off, near, side="right") - 1, walls[near]))
+            dsafe.append(r + o.margin + l_)
+            share.append(1.0)  # walls do not move: the whole of (3)
+        own = np.concatenate([p[0] for p in parts])
+        c = np.concatenate([p[1] for p in parts])
+        ds = np.repeat(dsafe, [p[0].size for p in parts])
+        sh = np.repeat(share, [p[0].size for p in parts])
+        if len(parts) > 1:
+            order = np.argsort(own, kind="stable")
+            own, c, ds, sh = own[order], c[order], ds[order], sh[order]
         d = c - l_ * e[own]  # from the own projection point (2)
         nd = np.hypot(d[:, 0], d[:, 1])
         h = nd * nd - ds * ds
@@ -377,8 +396,9 @@ class BarrierCertificates(SafetyStage):
         ok = np.zeros(k, dtype=bool)
         wA, wb = self._wheel_rows(e[robots]) if vmax is not None else (None, None)
         if solver == "exact-2d":
+            by_count = np.argsort(counts[robots], kind="stable")  # chunks of like counts
             for s in range(0, k, _CHUNK):
-                idx = np.arange(s, min(k, s + _CHUNK))
+                idx = by_count[s : s + _CHUNK]
                 rr = robots[idx]
                 c = counts[rr]
                 m = int(c.max())
