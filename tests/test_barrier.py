@@ -29,6 +29,7 @@ BASE = 1.0  # wheel base
 VMAX = 1.0
 DT = 0.05
 SOLVERS = ("exact-2d", "daqp-direct", "daqp", "quadprog", "osqp", "clarabel")
+OPTIONAL = {"quadprog": "quadprog", "osqp": "osqp", "clarabel": "clarabel"}  # not dependencies
 CLS = SAFETY.get("barrier-certificates")
 
 
@@ -142,8 +143,25 @@ def test_the_qp_solution_satisfies_every_row_and_is_the_optimum():
     assert np.all(np.abs(out) <= VMAX + 1e-12)
 
 
+@pytest.mark.parametrize(
+    ("neigh", "walls", "dsafe", "share"),
+    [([[1.6, 0.0]], [], 2 * R + 0.25, 0.5), ([], [[1.1, 0.0]], R + 0.25, 1.0)],
+)
+def test_one_obstacle_ahead_caps_the_speed_at_the_barrier_bound(neigh, walls, dsafe, share):
+    """Straight at one obstacle: (3) is the one active row, 2 |d| v <= s gamma h."""
+    st = _stage(range=2.0, gamma=2.0)
+    out, hit = st.apply(_batch([(neigh, walls, 0.0, [0.5, 0.5])]), np.array([[0.5, 0.5]]), None)
+    d = (neigh + walls)[0][0] - 0.25  # from the projection point, l = 0.25 m ahead
+    v = share * 2.0 * (d * d - dsafe**2) / (2 * d)
+    assert 0 < v < 0.5
+    np.testing.assert_allclose(out, [[v, v]], atol=1e-12)
+    assert hit.tolist() == [True]
+
+
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_every_solver_gives_the_same_answer(solver):
+    if solver in OPTIONAL:
+        pytest.importorskip(OPTIONAL[solver])
     ref, _ = _stage(range=2.0).apply(_case(), CASE_CMD, None)
     st = _stage(range=2.0, solver=solver)
     out, hit = st.apply(_case(), CASE_CMD, None)
@@ -153,6 +171,8 @@ def test_every_solver_gives_the_same_answer(solver):
 
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_an_infeasible_qp_brakes_and_is_counted(solver):
+    if solver in OPTIONAL:
+        pytest.importorskip(OPTIONAL[solver])
     # three robots pressing from the sides and ahead, each inside the safety distance of
     # the projection point: the side rows add up to u_x >= 0.8, the front row to u_x < 0
     st = _stage(range=2.0, solver=solver)
@@ -173,7 +193,7 @@ def test_exact_2d_matches_a_general_solver_on_random_qps():
 
     n_ok = 0
     for k in range(300):
-        x = solve_qp(np.eye(2), -u_nom[k], G=A[k], h=b[k], solver="quadprog")
+        x = solve_qp(np.eye(2), -u_nom[k], G=A[k], h=b[k], solver="daqp")
         assert ok[k] == (x is not None), k
         if x is not None:
             n_ok += 1
@@ -193,6 +213,30 @@ def test_zero_length_displacements_give_finite_output(neighbour):
     # at the projection point no velocity of that point changes h: brake
     if neighbour == [0.25, 0.0]:
         np.testing.assert_array_equal(out, [[0.0, 0.0]])
+
+
+def test_exact_2d_and_daqp_agree_on_a_large_batch():
+    """More robots than one chunk, with different row counts (the chunking and padding)."""
+    rng = np.random.default_rng(7)
+    rows = []
+    for _ in range(300):
+        k = int(rng.integers(0, 6))
+        ang = rng.uniform(-np.pi, np.pi, k)
+        dist = rng.uniform(1.1, 2.5, k)
+        neigh = np.stack([dist * np.cos(ang), dist * np.sin(ang)], axis=1).tolist()
+        walls = [[0.0, float(rng.uniform(0.6, 2.5))]] if rng.random() < 0.3 else []
+        rows.append((neigh, walls, float(rng.uniform(-np.pi, np.pi)), [0.0, 0.0]))
+    b = _batch(rows)
+    cmd = rng.uniform(-1.0, 1.0, size=(300, 2))
+    a_st, d_st = _stage(range=2.0), _stage(range=2.0, solver="daqp-direct")
+    a, a_hit = a_st.apply(b, cmd, None)
+    d, d_hit = d_st.apply(b, cmd, None)
+    assert a_st.stats == d_st.stats and a_st.stats["qp"] > 100
+    np.testing.assert_allclose(a, d, atol=1e-6)
+    np.testing.assert_array_equal(a_hit, d_hit)
+    # every row left alone keeps its command exactly, every row changed was changed
+    np.testing.assert_array_equal(a[~a_hit], cmd[~a_hit])
+    assert np.all(np.abs(a[a_hit] - cmd[a_hit]).max(axis=1) > 1e-9)
 
 
 def test_a_row_does_not_change_when_robots_outside_its_range_are_added():
