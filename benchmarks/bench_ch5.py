@@ -30,7 +30,7 @@ nominal command broke a barrier row), the time per QP (the stage's
 the QP path costs, the batched closed form of ``exact-2d`` included), the
 time per solver call alone (the general solvers: the per-robot solver
 function, after one warm-up call), the infeasible QPs and the collisions
-(``collisions`` of the run's metrics).  Output is a Markdown table on stdout.
+(``collisions`` of the run's measures).  Output is a Markdown table on stdout.
 """
 
 from __future__ import annotations
@@ -46,7 +46,6 @@ import numpy as np
 
 from swarmshaper.build import build_simulation
 from swarmshaper.engine.safety import SAFETY, SafetyContext
-from swarmshaper.runner import result_of
 from swarmshaper.scenario import scenario_from_dict
 from swarmshaper.tomlfile import read_toml
 
@@ -145,7 +144,7 @@ def run_case(raw: dict[str, Any], stage: str, solver: str | None, sim_time: floa
     t0 = time.perf_counter()
     out = sim.run()
     wall = time.perf_counter() - t0
-    metrics = result_of(sc, sim, out).metrics
+    metrics = sim.measures()  # not result_of: its centralised reference is O(n^3)
     row = {
         "wall_per_sim_s": wall / out.sim_time,
         "steps": out.steps,
