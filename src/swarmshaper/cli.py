@@ -179,6 +179,66 @@ def plan_cmd(scenario: Path, out_dir: Path | None, as_json: bool) -> None:
         click.echo(f"wrote {one_line(out_dir)}/")
 
 
+@cli.command("animate")
+@click.argument("recording", type=click.Path(path_type=Path))
+@click.option(
+    "--out",
+    "out",
+    type=click.Path(path_type=Path),  # checked by animate, in the one-line error format
+    default=None,
+    help="The video, .gif or .mp4 [default: RECORDING with suffix .gif].",
+)
+@click.option("--fps", type=float, default=20.0, show_default=True, help="Frames per second.")
+@click.option(
+    "--speed",
+    type=float,
+    default=None,
+    help="Simulated seconds per video second [default: 1, or faster so the video lasts 20 s].",
+)
+@click.option(
+    "--trail",
+    type=float,
+    default=5.0,
+    show_default=True,
+    help="Fading trail behind each robot, in simulated seconds (0: none).",
+)
+@click.option(
+    "--range",
+    "sensing_range",
+    type=float,
+    default=None,
+    help="Sensing range R for the links [default: the recording's, else no links].",
+)
+def animate_cmd(
+    recording: Path,
+    out: Path | None,
+    fps: float,
+    speed: float | None,
+    trail: float,
+    sensing_range: float | None,
+) -> None:
+    """Write a video of a RECORDING (a recording.npz of `simulate --out`)."""
+    from swarmshaper.analysis.animate import animate
+    from swarmshaper.errors import one_line
+
+    try:
+        info = animate(
+            recording,
+            out,
+            fps=fps,
+            speed=speed,
+            trail=trail,
+            sensing_range=sensing_range,
+            progress=sys.stderr.isatty(),
+        )
+    except InputError as e:
+        _fail_input(e)
+    click.echo(
+        f"wrote {one_line(info.path)}: {info.n_frames} frames, {info.duration:.1f} s at "
+        f"{info.fps:g} fps, x{info.speed:.3g} speed"
+    )
+
+
 @cli.group()
 def reproduce() -> None:
     """Regenerate a thesis chapter's simulation study."""
