@@ -108,6 +108,14 @@ def test_robots_drawn_where_recorded(gif):
         # the moving robot is where its straight line puts it, in its colour
         assert near(f[px(info, mover_at(t))], 255 * info.colors[1]), j
         assert not near(f[px(info, mover_at(t))], WHITE, tol=60), j
+    # discs of the recorded body radius (0.5 m): inside at 0.8 r, outside at 1.3 r
+    r_px = 0.5 * info.world_to_pixel[0, 0]
+    assert r_px > 8
+    f = frames[20]
+    for d in ([1, 0], [-1, 0], [0, 1], [0, -1]):
+        d = np.array(d, float) * 0.5
+        assert near(f[px(info, LEADER + 0.8 * d)], RED), d
+        assert near(f[px(info, LEADER + 1.3 * d)], WHITE, tol=25), d
     # the joiner is absent before t = 1 s and present after
     assert near(frames[0][px(info, JOINER)], WHITE, tol=10)
     assert near(frames[20][px(info, JOINER)], 255 * info.colors[3])
