@@ -298,3 +298,40 @@ def test_bad_input_in_a_real_process(tmp_path):
     assert p.returncode == 2
     assert p.stderr.strip() == f"error: {tmp_path / 'absent.npz'}: recording: no such file"
     assert list(tmp_path.iterdir()) == []
+
+
+def _frames(rec, tmp_path, **kw) -> tuple:
+    got = {}
+
+    # 9 frames at 0, 0.5, ..., 4 s
+    def keep(i, frame):  # a view of the canvas: copy it now
+        got[i] = frame.copy()
+
+    info = animate(rec, tmp_path / "v.gif", fps=2.25, speed=1.0, **kw, on_frame=keep)
+    return info, got
+
+
+def test_links_within_the_sensing_range_only(tmp_path):
+    # at t = 2 s the mover is level with the leader, 6 m away; every other pair is > 6.5 m
+    mid = (LEADER + mover_at(2.0)) / 2
+    info, frames = _frames(synthetic(), tmp_path, trail=0.0, sensing_range=6.5)
+    j = int(np.argmin(np.abs(info.frame_times - 2.0)))
+    assert info.links and info.frame_times[j] == pytest.approx(2.0)
+    link = frames[j][px(info, mid)]
+    assert not near(link, WHITE, tol=20) and np.ptp(link.astype(int)) < 20  # grey
+    off_grid = LEADER + 0.4 * (STATIC - LEADER)  # on the way to a robot out of range
+    assert near(frames[j][px(info, off_grid)], WHITE, tol=10)
+    info, frames = _frames(synthetic(), tmp_path, trail=0.0)
+    assert not info.links and near(frames[j][px(info, mid)], WHITE, tol=10)
+
+
+def test_heading_ticks(tmp_path):
+    rec = synthetic()
+    heading = np.where(rec.sample_uid == 0, np.pi / 2, 0.0)  # the leader faces +y
+    rec.sample_heading = heading
+    rec.sample_wheels = np.zeros((heading.size, 2))
+    info, frames = _frames(rec, tmp_path, trail=0.0)
+    f = frames[4]
+    up, side = LEADER + [0.0, 0.65], LEADER + [0.65, 0.0]  # just outside the 0.5 m disc
+    assert f[px(info, up)].max() < 90  # the black tick
+    assert near(f[px(info, side)], WHITE, tol=25)
