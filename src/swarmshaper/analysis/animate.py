@@ -402,50 +402,79 @@ class _GlyphText:
         self.artist.set_offsets(np.array(offsets).reshape(-1, 2))
 
 
+def _blend(buf: np.ndarray, idx: np.ndarray, rgb: np.ndarray, alpha: np.ndarray) -> None:
+    """``buf`` (RGBA ``(H, W, 4)``) at flat pixel indices ``idx`` := old + (rgb - old) * alpha
+    (``rgb`` in 0-255, ``alpha`` in 0-1, both float32).  Where indices repeat, one wins."""
+    flat = buf.reshape(-1, 4)
+    old = flat[idx, :3].astype(np.float32)
+    flat[idx, :3] = (old + (rgb - old) * alpha[:, None] + 0.5).astype(np.uint8)
+
+
+def _disc_stamp(diam: float, phase_x: float, phase_y: float) -> tuple[np.ndarray, ...]:
+    """Pixel offsets ``(drow, dcol)`` and coverages of a disc of ``diam`` pixels whose
+    centre lies ``phase`` pixels right of / below a pixel corner: the coverage of a pixel is
+    ``clip(r + 0.5 - d, 0, 1)`` with ``d`` the distance of its centre to the disc's."""
+    rad = 0.5 * diam
+    half = int(math.ceil(rad + 0.5))
+    off = np.arange(-half, half + 1)
+    dr, dc = np.meshgrid(off, off, indexing="ij")
+    dist = np.hypot(dc + 0.5 - phase_x, dr + 0.5 - phase_y)
+    cover = np.clip(rad + 0.5 - dist, 0.0, 1.0)
+    keep = cover > 0
+    return dr[keep], dc[keep], cover[keep].astype(np.float32)
+
+
 def _discs(
     buf: np.ndarray,
     centres: np.ndarray,
     diam: np.ndarray,
-    rgba: np.ndarray,
+    rgb: np.ndarray,
     clip: tuple[int, int, int, int],
+    stamps: dict,
 ) -> None:
     """Paint antialiased discs (pixel centres ``(M, 2)`` as ``(column, row)``, diameters in
-    pixels) of colours ``rgba`` into the RGBA frame ``buf``, inside ``clip``.
+    pixels) of colours ``rgb`` (0-255) into the RGBA frame ``buf``, inside ``clip``.
 
-    One vectorised blend per disc size, instead of a marker path per robot: the coverage of
-    a pixel is ``clip(r + 0.5 - d, 0, 1)`` with ``d`` the distance of its centre to the
-    disc's centre.
+    One vectorised blend per disc size and half-pixel phase of the centre (``stamps``
+    caches the :func:`_disc_stamp` of each), instead of a marker path per robot.
     """
     c0, r0, c1, r1 = clip
-    for size in np.unique(diam):
-        sel = np.flatnonzero(diam == size)
-        rad = 0.5 * float(size)
-        half = int(math.ceil(rad + 0.5))
-        off = np.arange(-half, half + 1)
-        cx, cy = centres[sel, 0], centres[sel, 1]
-        col = np.floor(cx).astype(np.int64)[:, None, None] + off[None, None, :]
-        row = np.floor(cy).astype(np.int64)[:, None, None] + off[None, :, None]
-        dist = np.hypot(col + 0.5 - cx[:, None, None], row + 0.5 - cy[:, None, None])
-        cover = np.clip(rad + 0.5 - dist, 0.0, 1.0)
-        col, row = np.broadcast_arrays(col, row)
-        k = np.broadcast_to(np.arange(sel.size)[:, None, None], cover.shape)
-        ok = (cover > 0) & (col >= c0) & (col < c1) & (row >= r0) & (row < r1)
-        col, row, k, a = col[ok], row[ok], k[ok], cover[ok].astype(np.float32)[:, None]
-        old = buf[row, col, :3].astype(np.float32)
-        new = old + ((255.0 * rgba[sel[k], :3]).astype(np.float32) - old) * a
-        buf[row, col, :3] = (new + 0.5).astype(np.uint8)
+    width = buf.shape[1]
+    base = np.floor(centres).astype(np.int64)
+    phase = (2.0 * (centres - base)).astype(np.int64).clip(0, 1)  # 0: [0, .5), 1: [.5, 1)
+    key = np.round(diam, 1)
+    for size in np.unique(key):
+        of_size = key == size
+        for px_ in (0, 1):
+            for py_ in (0, 1):
+                sel = np.flatnonzero(of_size & (phase[:, 0] == px_) & (phase[:, 1] == py_))
+                if sel.size == 0:
+                    continue
+                stamp = stamps.get((size, px_, py_))
+                if stamp is None:
+                    stamp = stamps[(size, px_, py_)] = _disc_stamp(
+                        float(size), 0.25 + 0.5 * px_, 0.25 + 0.5 * py_
+                    )
+                dr, dc, cover = stamp
+                row = base[sel, 1][:, None] + dr[None, :]
+                col = base[sel, 0][:, None] + dc[None, :]
+                ok = (col >= c0) & (col < c1) & (row >= r0) & (row < r1)
+                k = np.broadcast_to(sel[:, None], row.shape)[ok]
+                a = np.broadcast_to(cover[None, :], row.shape)[ok]
+                _blend(buf, row[ok] * width + col[ok], rgb[k], a)
 
 
 def _raster(
     buf: np.ndarray,
     a: np.ndarray,
     b: np.ndarray,
-    rgba: np.ndarray,
+    rgb: np.ndarray,
+    alpha: np.ndarray,
     clip: tuple[int, int, int, int],
     width: int,
 ) -> None:
-    """Blend segments ``a -> b`` (pixel ``(column, row)``, ``(M, 2)``) of colours ``rgba``
-    (alpha in the last column) into the RGBA frame ``buf``, ``width`` pixels wide, no
+    """Blend segments ``a -> b`` (pixel ``(column, row)``, ``(M, 2)``) of colours ``rgb``
+    (0-255) and opacities ``alpha`` into the RGBA frame ``buf``, ``width`` pixels wide, no
     antialiasing, inside ``clip`` = ``(col0, row0, col1, row1)``.
 
     Agg builds and strokes one path per segment, which for the thousands of trail
@@ -460,9 +489,8 @@ def _raster(
     seg = np.repeat(np.arange(a.shape[0]), n)
     start = np.cumsum(n) - n
     frac = (np.arange(seg.size) - start[seg]) / np.maximum(steps, 1)[seg]
-    pts = a[seg] + frac[:, None] * d[seg]
-    col = np.rint(pts[:, 0]).astype(np.int64)
-    row = np.rint(pts[:, 1]).astype(np.int64)
+    col = np.floor(a[seg, 0] + frac * d[seg, 0]).astype(np.int64)
+    row = np.floor(a[seg, 1] + frac * d[seg, 1]).astype(np.int64)
     if width > 1:
         off = np.arange(width)
         col = (col[:, None] + off[None, :]).repeat(width, axis=1).reshape(-1)
@@ -470,11 +498,8 @@ def _raster(
         seg = np.repeat(seg, width * width)
     c0, r0, c1, r1 = clip
     ok = (col >= c0) & (col < c1) & (row >= r0) & (row < r1)
-    col, row, seg = col[ok], row[ok], seg[ok]
-    alpha = rgba[seg, 3:4].astype(np.float32)
-    old = buf[row, col, :3].astype(np.float32)
-    new = old + ((255.0 * rgba[seg, :3]).astype(np.float32) - old) * alpha
-    buf[row, col, :3] = (new + 0.5).astype(np.uint8)
+    seg = seg[ok]
+    _blend(buf, row[ok] * buf.shape[1] + col[ok], rgb[seg], alpha[seg])
 
 
 class _Samples:
@@ -530,6 +555,8 @@ class _Scene:
         self.max_alive = int(counts.max()) if counts.size else 0
         self.R = sensing_range if self.max_alive <= MAX_LINK_TEAM else None
         self.colors = uid_colors(rec)
+        self.rgb = (255.0 * self.colors[:, :3]).astype(np.float32)
+        self.stamps: dict = {}
         self.targets = targets_of(rec)
         self.series = series_of(rec)
         self.labels = self.max_alive <= MAX_LABEL_TEAM and rec.n_uids <= 10 * MAX_LABEL_TEAM
@@ -699,30 +726,37 @@ class _Scene:
             head[both] = h0[both] + w * d
         return pos, c0, head
 
-    def _trail_segments(self, t: float, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _trail_segments(
+        self, t: float, pos: np.ndarray
+    ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """Trail segments at ``t`` (world, ``(M, 2, 2)``) and their ``(rgb, alpha)``: the
+        samples of the last ``trail`` seconds on a grid of every ``trail_stride``-th sample
+        (fixed, so trails do not shimmer), then the current position; opacity falls
+        linearly with age from 0.7 to 0."""
         times = self.times
         k = int(np.searchsorted(times, t, side="right") - 1)
         first = int(np.searchsorted(times, t - self.trail, side="left"))
         s = self.trail_stride
         ks = list(range(-(-first // s) * s, k + 1, s))
+        none = np.empty((0, 2, 2)), (np.empty((0, 3), np.float32), np.empty(0, np.float32))
         if not ks:
-            return np.empty((0, 2, 2)), np.empty((0, 4))
+            return none
         pts = [self.samples.at(j)[0] for j in ks] + [pos]
         ts = [times[j] for j in ks] + [t]
-        segs, cols = [], []
+        segs, uids, alphas = [], [], []
         for j in range(len(pts) - 1):
             a, b = pts[j], pts[j + 1]
             ok = np.flatnonzero(np.isfinite(a[:, 0]) & np.isfinite(b[:, 0]))
             if ok.size == 0:
                 continue
             segs.append(np.stack([a[ok], b[ok]], axis=1))
+            uids.append(ok)
             age = t - 0.5 * (ts[j] + ts[j + 1])
-            c = self.colors[ok].copy()
-            c[:, 3] = 0.7 * max(0.0, 1.0 - age / self.trail)
-            cols.append(c)
+            alphas.append(np.full(ok.size, 0.7 * max(0.0, 1.0 - age / self.trail), np.float32))
         if not segs:
-            return np.empty((0, 2, 2)), np.empty((0, 4))
-        return np.concatenate(segs), np.concatenate(cols)
+            return none
+        uid = np.concatenate(uids)
+        return np.concatenate(segs), (self.rgb[uid], np.concatenate(alphas))
 
     def render(self, t: float) -> np.ndarray:
         """The ``(H, W, 4)`` uint8 RGBA frame at simulated time ``t`` (a view of the
@@ -780,10 +814,11 @@ class _Scene:
             segs, cols = self._trail_segments(t, pos)
             if segs.shape[0]:
                 px = self.to_pixel(segs.reshape(-1, 2)).reshape(-1, 2, 2)
-                _raster(buf, px[:, 0], px[:, 1], cols, self.clip_px, self.trail_px)
+                _raster(buf, px[:, 0], px[:, 1], cols[0], cols[1], self.clip_px, self.trail_px)
         self.fig.draw_artist(self.links)
         if alive.size:
-            _discs(buf, self.to_pixel(p), self.diam_px[alive], self.colors[alive], self.clip_px)
+            diam, rgb = self.diam_px[alive], self.rgb[alive]
+            _discs(buf, self.to_pixel(p), diam, rgb, self.clip_px, self.stamps)
         for a in after:
             self.fig.draw_artist(a)
         return buf
@@ -839,7 +874,8 @@ def _writer(path: Path, fmt: str, size: tuple[int, int], fps: float, palette_png
             + ["-f", "mp4"],
         )
     else:
-        graph = f"movie={_filter_path(palette_png)}[p];[0:v][p]paletteuse=dither=none"
+        use = "paletteuse=dither=none:diff_mode=rectangle"  # re-map only the changed box
+        graph = f"movie={_filter_path(palette_png)}[p];[0:v][p]{use}"
         gen = imageio_ffmpeg.write_frames(
             str(path),
             size,
