@@ -14,7 +14,8 @@ Usage::
         --video gif:1 --video gif --video mp4:1 --json /tmp/bench_animate.json
 
 ``--video FORMAT[:SPEED]``: ``gif:1`` is a 60-second GIF of a 60 s run (real
-time), ``gif`` the default speed (a video of at most 20 s).
+time), ``gif`` the default speed (a video of at most 20 s).  ``--range R`` also
+draws the sensing links (the recording does not carry R).
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--fps", type=float, default=20.0)
     ap.add_argument("--trail", type=float, default=5.0)
+    ap.add_argument("--range", type=float, default=None, help="draw sensing links within R")
     ap.add_argument(
         "--video",
         action="append",
@@ -71,12 +73,14 @@ def main(argv: list[str] | None = None) -> dict:
         "sim_time_s": float(rec.times[-1] - rec.times[0]),
         "samples": rec.n_samples,
         "recording": str(rec_path),
+        "range": args.range,
         "videos": [],
     }
     print(f"{rec_path}: {rec.n_uids} robots, {rec.n_samples} samples")
     for spec in args.video or ["gif:1", "gif"]:
         fmt, _, speed = spec.partition(":")
-        out = args.cache / f"bench-{args.n}-{fmt}-{speed or 'default'}.{fmt}"
+        links = f"-R{args.range:g}" if args.range else ""
+        out = args.cache / f"bench-{args.n}{links}-{fmt}-{speed or 'default'}.{fmt}"
         t = time.perf_counter()
         info = animate(
             rec,
@@ -84,6 +88,7 @@ def main(argv: list[str] | None = None) -> dict:
             fps=args.fps,
             speed=float(speed) if speed else None,
             trail=args.trail,
+            sensing_range=args.range,
         )
         wall = time.perf_counter() - t
         row = {

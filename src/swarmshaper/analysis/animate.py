@@ -61,6 +61,9 @@ MAX_FRAMES = 100_000
 #: links are drawn for teams of at most this many robots
 MAX_LINK_TEAM = 2000
 
+#: more links than this are painted with numpy (1 px, no antialiasing) instead of Agg
+MAX_POLYLINE_LINKS = 400
+
 #: labels are drawn for teams of at most this many robots
 MAX_LABEL_TEAM = 30
 
@@ -768,12 +771,13 @@ class _Scene:
         alive = np.flatnonzero(np.isfinite(pos[:, 0]))
         p = pos[alive]
         after = [self.ticks, self.crosses]
-        # links
+        # links: a polyline for a few, painted 1 px wide with numpy for many
+        link_segs = np.empty((0, 2, 2))
         if self.R is not None and alive.size > 1:
             pairs = cKDTree(p).query_pairs(self.R, output_type="ndarray")
-            self.links.set_data(*_broken(p[pairs]) if pairs.size else ([], []))
-        else:
-            self.links.set_data([], [])
+            link_segs = p[pairs] if pairs.size else link_segs
+        few = link_segs.shape[0] <= MAX_POLYLINE_LINKS
+        self.links.set_data(*_broken(link_segs) if few and link_segs.size else ([], []))
         # heading ticks
         if head is not None and alive.size:
             h = head[alive]
@@ -815,7 +819,13 @@ class _Scene:
             if segs.shape[0]:
                 px = self.to_pixel(segs.reshape(-1, 2)).reshape(-1, 2, 2)
                 _raster(buf, px[:, 0], px[:, 1], cols[0], cols[1], self.clip_px, self.trail_px)
-        self.fig.draw_artist(self.links)
+        if few:
+            self.fig.draw_artist(self.links)
+        else:
+            px = self.to_pixel(link_segs.reshape(-1, 2)).reshape(-1, 2, 2)
+            m = px.shape[0]
+            grey = np.full((m, 3), 153.0, np.float32)
+            _raster(buf, px[:, 0], px[:, 1], grey, np.full(m, 0.7, np.float32), self.clip_px, 1)
         if alive.size:
             diam, rgb = self.diam_px[alive], self.rgb[alive]
             _discs(buf, self.to_pixel(p), diam, rgb, self.clip_px, self.stamps)
