@@ -311,7 +311,12 @@ def _frames(rec, tmp_path, **kw) -> tuple:
     return info, got
 
 
-def test_links_within_the_sensing_range_only(tmp_path):
+@pytest.mark.parametrize("painted", [False, True], ids=["polyline", "numpy"])
+def test_links_within_the_sensing_range_only(tmp_path, monkeypatch, painted):
+    if painted:  # the path of large teams: links painted 1 px wide into the buffer
+        import swarmshaper.analysis.animate as animate_module
+
+        monkeypatch.setattr(animate_module, "MAX_POLYLINE_LINKS", 0)
     # at t = 2 s the mover is level with the leader, 6 m away; every other pair is > 6.5 m
     mid = (LEADER + mover_at(2.0)) / 2
     info, frames = _frames(synthetic(), tmp_path, trail=0.0, sensing_range=6.5)
