@@ -1006,9 +1006,10 @@ def animate(
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0o600 -> the usual mode of a new file
         os.replace(tmp, target)
-    except OSError as e:
+    except OSError as e:  # also ffmpeg failing (imageio-ffmpeg raises IOError)
         tmp.unlink(missing_ok=True)
-        raise InputError("--out", f"cannot write: {e.strerror or e}", str(out)) from None
+        reason = (e.strerror or str(e) or type(e).__name__).strip().splitlines()[0]
+        raise InputError("--out", f"cannot write: {reason}", str(out)) from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
