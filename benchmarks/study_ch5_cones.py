@@ -9,6 +9,8 @@ R' = 2 m), each from the same random starts and headings with
 converged, runs with a collision (bodies overlapping) or a border violation,
 the smallest body gap over all runs, and the median t_formation.
 
+The scenarios are :func:`swarmshaper.experiments.ch5.team_scenario`'s
+(``swarmshaper reproduce ch5`` also compares the barrier certificates).
 ``--robust`` prints a second table, with the cones on: the same teams with
 Section 5.6's unsynchronised control (one follower acts per step), a command
 delay of 3 steps, a static-friction dead zone of 0.05 m/s, and motors that
@@ -22,17 +24,9 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import copy
-from pathlib import Path
 
 import numpy as np
 
-TEAMS = {
-    "Scenario 1 (4 / 1)": (4, [[0.0, 0.0]]),
-    "Scenario 2 (5 / 1)": (5, [[0.0, 0.0]]),
-    "Scenario 3 (6 / 2)": (6, [[-1.0, 0.0], [1.0, 0.0]]),
-}
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "ch5-leaders.toml"
 #: robustness variants: ([dynamics] keys, [protocol_options] keys)
 ROBUST = {
     "one follower per step": ({}, {"update": "one-at-a-time"}),
@@ -59,33 +53,26 @@ def _row(raw: dict, seeds: int, **labels) -> dict:
     }
 
 
-def _team(count: int, leaders: list) -> dict:
-    from swarmshaper.tomlfile import read_toml
-
-    raw = copy.deepcopy(read_toml(EXAMPLE))
-    raw["robots"]["count"] = count
-    raw["leaders"]["positions"] = leaders
-    return raw
-
-
 def study(seeds: int) -> list[dict]:
-    """One row per team and avoidance setting."""
+    """One row per team and avoidance setting (cones, none)."""
+    from swarmshaper.experiments.ch5 import TEAMS, team_scenario
+
     rows = []
-    for team, (count, leaders) in TEAMS.items():
-        for cones in (True, False):
-            raw = _team(count, leaders)
-            if not cones:
-                raw.pop("safety")
-            rows.append(_row(raw, seeds, team=team, case="heading-cones" if cones else "none"))
+    for team in TEAMS:
+        for method in ("cones", "none"):
+            raw = team_scenario(team, method)
+            rows.append(_row(raw, seeds, team=team, case=method))
     return rows
 
 
 def robust(seeds: int) -> list[dict]:
     """One row per team and robustness variant (cones on)."""
+    from swarmshaper.experiments.ch5 import TEAMS, team_scenario
+
     rows = []
-    for team, (count, leaders) in TEAMS.items():
+    for team in TEAMS:
         for case, (dyn, opts) in ROBUST.items():
-            raw = _team(count, leaders)
+            raw = team_scenario(team, "cones")
             raw["dynamics"].update(dyn)
             raw["protocol_options"] = dict(opts)
             rows.append(_row(raw, seeds, team=team, case=case))

@@ -14,7 +14,7 @@ from swarmshaper.engine.brain import Brain, BrainContext
 from swarmshaper.engine.dynamics.two_wheeled import TwoWheeled
 from swarmshaper.engine.localview import ViewBatch
 from swarmshaper.engine.safety import SAFETY, SafetyContext
-from swarmshaper.engine.safety.barrier import solve_exact_2d
+from swarmshaper.engine.safety.barrier import nominal_u, solve_exact_2d
 from swarmshaper.engine.sensors import SENSORS
 from swarmshaper.engine.sensors.neighbours import SensingParams
 from swarmshaper.engine.simulation import EngineParams, Simulation
@@ -165,7 +165,7 @@ def test_every_solver_gives_the_same_answer(solver):
     ref, _ = _stage(range=2.0).apply(_case(), CASE_CMD, None)
     st = _stage(range=2.0, solver=solver)
     out, hit = st.apply(_case(), CASE_CMD, None)
-    assert hit.tolist() == [True] and st.stats == {"qp": 1, "infeasible": 0}
+    assert hit.tolist() == [True] and st.stats == {"qp": 1, "relaxed": 0, "infeasible": 0}
     np.testing.assert_allclose(out, ref, atol=1e-5)
 
 
@@ -175,11 +175,38 @@ def test_an_infeasible_qp_brakes_and_is_counted(solver):
         pytest.importorskip(OPTIONAL[solver])
     # three robots pressing from the sides and ahead, each inside the safety distance of
     # the projection point: the side rows add up to u_x >= 0.8, the front row to u_x < 0
-    st = _stage(range=2.0, solver=solver)
+    st = _stage(range=2.0, solver=solver, relax=False)
     b = _batch([([[0.0, 1.05], [0.0, -1.05], [1.05, 0.0]], [], 0.0, [0.3, 0.3])])
     out, hit = st.apply(b, np.array([[0.5, 0.5]]), None)
     np.testing.assert_array_equal(out, [[0.0, 0.0]])
-    assert hit.tolist() == [True] and st.stats == {"qp": 1, "infeasible": 1}
+    assert hit.tolist() == [True] and st.stats == {"qp": 1, "relaxed": 0, "infeasible": 1}
+
+
+@pytest.mark.parametrize("solver", ["exact-2d", "daqp"])
+def test_an_infeasible_qp_is_relaxed_to_come_no_nearer(solver):
+    # a robot facing into an arena corner, both walls 0.6 m from its centre: its
+    # projection point is inside D of both, and recovering at the rate gamma asks
+    # about 2 m/s, beyond the wheel limit.  Relaxed, (3) becomes 2 d . u <= max(b, 0)
+    # and backing out of the corner, which the brain commands, comes nearer neither wall.
+    head = np.pi / 4
+    b = _batch([([], [[0.6, 0.0], [0.0, 0.6]], head, [0.0, 0.0])])
+    cmd = np.array([[-0.5, -0.5]])
+    strict = _stage(range=2.0, solver=solver, relax=False)
+    out0, _ = strict.apply(b, cmd, None)
+    assert strict.stats["infeasible"] == 1 and np.all(out0 == 0.0)
+    st = _stage(range=2.0, solver=solver)
+    out, _ = st.apply(b, cmd, None)
+    assert st.stats == {"qp": 1, "relaxed": 1, "infeasible": 0}
+    e = np.array([[np.cos(head), np.sin(head)]])
+    _, A, bb = st.rows(b, e)
+    u = nominal_u(out, e, BASE, st.projection)
+    assert np.all(A @ u[0] <= np.maximum(bb, 0.0) + 1e-7)
+    np.testing.assert_allclose(out, cmd, atol=1e-6)
+    # driving further into the corner is refused even relaxed: it would come nearer
+    fwd, _ = st.apply(b, -cmd, None)
+    uf = nominal_u(fwd, e, BASE, st.projection)
+    assert np.all(A @ uf[0] <= np.maximum(bb, 0.0) + 1e-7)
+    assert fwd.sum() < 0.1
 
 
 def test_exact_2d_matches_a_general_solver_on_random_qps():
@@ -279,9 +306,10 @@ def test_rotating_the_view_and_heading_leaves_the_wheels_unchanged():
     np.testing.assert_allclose(out, ref, atol=1e-12)
 
 
-def test_it_needs_the_wheel_base():
+def test_it_needs_the_wheel_base_when_it_runs():
+    st = _stage(wheel_base=None)  # a wheels stage is built for any team; it runs on wheels only
     with pytest.raises(ValueError, match="wheel_base"):
-        _stage(wheel_base=None)
+        st.apply(_case(), CASE_CMD, None)
 
 
 # -- runs ---------------------------------------------------------------------------------

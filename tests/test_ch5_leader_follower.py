@@ -334,16 +334,15 @@ def test_translating_the_team_and_arena_changes_no_relative_trajectory():
     assert a.metrics["t_formation"] == b.metrics["t_formation"]
 
 
-@pytest.mark.parametrize(
-    ("count", "leaders"),
-    [(4, [(0.0, 0.0)]), (5, [(0.0, 0.0)]), (6, [(-1.0, 0.0), (1.0, 0.0)])],
-)
-def test_random_starts_reach_the_polygon_without_collisions(count, leaders):
-    for seed in range(5):
-        m = run(scenario_from_dict(_raw(count, leaders, seed=seed))).metrics
-        assert m["converged"], (seed, m["final_displacement_error"])
-        assert m["collisions"] == 0 and m["border_violations"] == 0, seed
-        assert m["min_separation"] > 0
+@pytest.mark.parametrize("method", ["cones", "barrier"])
+def test_twenty_random_starts_per_scenario_reach_the_polygon_without_collisions(method):
+    """Section 5.7's three teams, seeds 0-19 each (the issue's 20 seeds)."""
+    from swarmshaper.experiments.ch5 import avoidance_table
+
+    for r in avoidance_table(20, (method,), workers=2):
+        assert r["converged"] == 20, r
+        assert r["runs_with_collision"] == 0 and r["runs_with_border_violation"] == 0, r
+        assert r["min_separation"] > 0, r
 
 
 def test_without_avoidance_bodies_collide_so_the_test_above_can_fail():

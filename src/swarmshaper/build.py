@@ -63,8 +63,9 @@ def start_positions(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
 def random_followers(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
     """``(n, 2)`` followers drawn uniformly, no body on another or on a leader.
 
-    Inside ``[arena] bounds`` (bodies whole) when there is an arena, else in the
-    square of side ``robots.region`` centred on the leaders' centroid; bodies
+    Inside ``[arena] bounds`` (bodies whole) when there is an arena (and, when
+    ``robots.region`` is given, within the square of that side centred on the
+    leaders' centroid), else in that square (default side 40 m); bodies
     keep ``robots.min_spacing`` between them.  Each robot gets
     ``robots.max_tries`` draws.
 
@@ -77,11 +78,14 @@ def random_followers(scenario: Scenario, rng: np.random.Generator) -> np.ndarray
 
     r = scenario.robot_radius
     lead = np.asarray(scenario.leaders, dtype=float)
+    c = lead.mean(axis=0)
     if scenario.arena is not None:
         xmin, ymin, xmax, ymax = scenario.arena
         lo, hi = np.array([xmin + r, ymin + r]), np.array([xmax - r, ymax - r])
+        if scenario.follower_region is not None:  # near the leaders, within the arena
+            lo = np.maximum(lo, c - scenario.follower_region / 2)
+            hi = np.minimum(hi, c + scenario.follower_region / 2)
     else:
-        c = lead.mean(axis=0)
         lo, hi = c - scenario.region / 2, c + scenario.region / 2
     if np.any(hi < lo):
         raise InputError("robots.radius", "the bodies do not fit in the arena")
@@ -150,7 +154,14 @@ def build_simulation(
     dynamics = dyn_cls(sc.dynamics.options)
     dt = dynamics.step_period(sc.engine.dt)
     brain = make_brain(sc)
-    sctx = SafetyContext(sc.sensing.range, dt, sc.formation, sc.robot_radius)
+    sctx = SafetyContext(
+        sc.sensing.range,
+        dt,
+        sc.formation,
+        sc.robot_radius,
+        wheel_base=getattr(dynamics.options, "wheel_base", None),
+        max_wheel_speed=getattr(dynamics.options, "max_wheel_speed", None),
+    )
     safety = [SAFETY.get(s.name)(sctx, s.options) for s in sc.safety]
     adapter = None
     if sc.adapter is not None:
@@ -197,10 +208,17 @@ def build_simulation(
 
 
 def _team(sc: Scenario, followers: np.ndarray, headings, dynamics, context) -> dict[str, Any]:
-    """Leaders (uids 0..M-1, standing still) and followers (after them) of Chapter 5."""
+    """Leaders (uids 0..M-1, standing still or on their path) and followers (after
+    them) of Chapter 5."""
     from swarmshaper.measures.leader_follower import LeaderFollowerMeasure
     from swarmshaper.protocols.ch5_leader_follower import StationaryLeader
+    from swarmshaper.protocols.ch5_leaders import PathLeader
 
+    motion = sc.leader_motion
+    if motion is None:
+        leader: Brain = StationaryLeader(context)
+    else:
+        leader = PathLeader(context, motion, getattr(dynamics.options, "max_wheel_speed", None))
     lead = np.asarray(sc.leaders, dtype=float)
     m = lead.shape[0]
     h0 = float(getattr(dynamics.options, "initial_heading", 0.0))
@@ -209,6 +227,12 @@ def _team(sc: Scenario, followers: np.ndarray, headings, dynamics, context) -> d
         "start": np.vstack([lead, followers]),
         "headings": np.concatenate([np.full(m, h0), fh]),
         "role": ["leader"] * m + ["follower"] * followers.shape[0],
-        "role_brains": {"leader": StationaryLeader(context)},
-        "measure": LeaderFollowerMeasure(sc.corners, sc.sensing.range, sc.arena),
+        "role_brains": {"leader": leader},
+        "measure": LeaderFollowerMeasure(
+            sc.corners,
+            sc.sensing.range,
+            sc.arena,
+            goal=None if motion is None else motion.goal,
+            goal_tolerance=0.0 if motion is None else motion.goal_tolerance,
+        ),
     }

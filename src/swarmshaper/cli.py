@@ -354,6 +354,34 @@ def reproduce_ch4(out_dir: Path, sweep_seeds: int, random_runs: int) -> None:
         click.echo(f"wrote {p}")
 
 
+@reproduce.command("ch5")
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("out/ch5"),
+    show_default=True,
+)
+@click.option(
+    "--seeds",
+    type=click.IntRange(1, 10_000),
+    default=20,
+    show_default=True,
+    help="Random starts per scenario and avoidance method for the table.",
+)
+def reproduce_ch5(out_dir: Path, seeds: int) -> None:
+    """Section 5.7: Scenarios 1-3 (Figs 5.9-5.17), cones vs barriers vs none, an escort."""
+    from swarmshaper.experiments.ch5 import reproduce
+    from swarmshaper.outdir import check_out_dir
+
+    try:
+        check_out_dir(out_dir)
+    except InputError as e:
+        _fail_input(e)
+    for p in reproduce(out_dir, seeds=seeds, progress=sys.stderr.isatty()):
+        click.echo(f"wrote {p}")
+
+
 @reproduce.command("ch6")
 @click.option(
     "--out",

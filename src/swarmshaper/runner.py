@@ -62,6 +62,12 @@ LEADER_FOLLOWER_KEYS = (
     "final_angle_error",
     "t_formation",
     "follower_uids",
+    "tracking_error_mean",
+    "tracking_error_max",
+    "tracking_lag",
+    "tracking_lag_s",
+    "tracking_time",
+    "error_series",
 )
 
 

@@ -120,6 +120,13 @@ class RobotsModel(StrictModel):
 
 class LeadersModel(StrictModel):
     positions: list[Point] = Field(min_length=1)
+    #: the path of the leaders' centroid (after its start): waypoints, or a plan file
+    waypoints: list[Point] | None = Field(None, min_length=1, max_length=100_000)
+    plan: str | None = None
+    speed: Positive | None = None
+    depart: Annotated[NonNegative, Field(le=1e7)] = 0.0
+    lookahead: Positive = 1.0
+    goal_tolerance: Positive = 0.05
 
 
 class StopModel(StrictModel):
@@ -273,6 +280,14 @@ class Scenario:
         Each robot's initial map point, or None (brains decide on arrival).
     leaders
         ``(M, 2)`` the leaders' positions (Chapter 5), or None.
+    follower_region
+        With ``[leaders]`` and ``robots.region`` given: random followers start
+        in the square of that side around the leaders' centroid (within the
+        arena); None: anywhere in the arena.
+    leader_motion
+        How the leaders move (a
+        :class:`~swarmshaper.protocols.ch5_leaders.LeaderMotion`), or None
+        (they stand still).
     headings
         ``(n,)`` the robots' initial headings (rad), ``"random"`` (drawn with
         the start), or None (the dynamics' ``initial_heading``).
@@ -318,6 +333,8 @@ class Scenario:
     leaders: np.ndarray | None = None
     headings: np.ndarray | str | None = None
     corners: Any = None
+    leader_motion: Any = None
+    follower_region: float | None = None
     source: str | None = None
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
     base_dir: str = "."
@@ -748,8 +765,10 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
     leaders = None
     headings: np.ndarray | str | None = None
     sensors = tuple(m.sensing.extra)
+    leader_motion = None
     if corners is not None:
         leaders = _check_team(m, start, arena, safety, safety_fields)
+        leader_motion = _leader_motion(m, leaders, arena, base)
         if arena is not None and "borders" not in sensors:
             sensors = (*sensors, "borders")
     if r.headings is not None:
@@ -800,6 +819,10 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
         leaders=leaders,
         headings=headings,
         corners=corners,
+        leader_motion=leader_motion,
+        follower_region=(
+            float(r.region) if corners is not None and "region" in r.model_fields_set else None
+        ),
         source=file,
         raw=dict(data),
         base_dir=str(base),
@@ -884,7 +907,7 @@ def _check_team(
                 f"overlaps leader {j} ({d[k, j]:.3g} m apart, bodies need {2 * r:.3g} m)",
             )
     for spec, sf in zip(safety, safety_fields, strict=True):
-        if spec.name != "heading-cones":
+        if spec.name not in AVOIDANCE_STAGES.values():
             continue
         rng_ = spec.options.range if spec.options.range is not None else 4 * r
         if rng_ < 2 * r:
@@ -902,30 +925,136 @@ def _check_team(
     return lead
 
 
+def _leader_motion(
+    m: ScenarioModel,
+    leaders: np.ndarray,
+    arena: tuple[float, float, float, float] | None,
+    base: Path,
+) -> Any:
+    """``[leaders] waypoints | plan`` with ``speed``: the path of the leaders'
+    centroid, checked to keep every leader's body inside the arena."""
+    from swarmshaper.protocols.ch5_leaders import LeaderMotion, sample_polyline
+
+    lm = m.leaders
+    assert lm is not None
+    given = lm.model_fields_set
+    if lm.waypoints is not None and lm.plan is not None:
+        raise InputError("leaders.plan", "give waypoints or plan, not both")
+    if lm.waypoints is None and lm.plan is None:
+        for key in ("speed", "depart", "lookahead", "goal_tolerance"):
+            if key in given:
+                raise InputError(f"leaders.{key}", "needs leaders.waypoints or leaders.plan")
+        return None
+    if lm.speed is None:
+        raise InputError("leaders.speed", "required when the leaders move")
+    r = float(m.robots.radius)
+    centre = leaders.mean(axis=0)
+    spread = leaders - centre
+    obstacles = np.zeros((0, 3))
+    if lm.waypoints is not None:
+        wp = np.asarray(lm.waypoints, dtype=float)
+        _check_coords(wp, "leaders.waypoints")
+        for k, w in enumerate(wp):
+            try:
+                _inside(w + spread, r, arena, "leaders.positions")
+            except InputError:
+                raise InputError(
+                    f"leaders.waypoints[{k}]",
+                    f"({w[0]:g}, {w[1]:g}) takes a leader's body outside arena.bounds "
+                    f"{list(arena or ())}",
+                ) from None
+        path = sample_polyline(np.vstack([centre, wp]), 0.05)
+    else:
+        path, obstacles = _planned_path(lm.plan, centre, base)
+        hit = _outside_rows(path, spread, r, arena)
+        if hit is not None:
+            raise InputError(
+                "leaders.plan",
+                f"the planned path takes a leader's body outside arena.bounds "
+                f"{list(arena or ())} near ({hit[0]:.4g}, {hit[1]:.4g})",
+            )
+    return LeaderMotion(
+        path=path,
+        speed=float(lm.speed),
+        depart=float(lm.depart),
+        lookahead=float(lm.lookahead),
+        goal_tolerance=float(lm.goal_tolerance),
+        obstacles=obstacles,
+    )
+
+
+def _outside_rows(
+    path: np.ndarray, spread: np.ndarray, r: float, arena: tuple[float, float, float, float] | None
+) -> np.ndarray | None:
+    """The first path point at which some leader's body leaves the arena, or None."""
+    if arena is None:
+        return None
+    xmin, ymin, xmax, ymax = arena
+    lo, hi = spread.min(axis=0), spread.max(axis=0)
+    out = (
+        (path[:, 0] + lo[0] - r < xmin)
+        | (path[:, 0] + hi[0] + r > xmax)
+        | (path[:, 1] + lo[1] - r < ymin)
+        | (path[:, 1] + hi[1] + r > ymax)
+    )
+    return path[int(np.flatnonzero(out)[0])] if out.any() else None
+
+
+def _planned_path(file: str, centre: np.ndarray, base: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The polyline of a ``swarmshaper plan`` scene, planned now, and its discs."""
+    from swarmshaper.planning.api import plan
+    from swarmshaper.planning.scenario import load_plan_scenario
+
+    path = base / file
+    try:
+        sc = load_plan_scenario(path)
+    except InputError as e:
+        raise InputError(f"leaders.plan ({file}): {e.field}", e.problem) from None
+    gap = float(np.hypot(*(sc.start - centre)))
+    if gap > 1e-6 * max(1.0, float(np.abs(centre).max())):
+        raise InputError(
+            "leaders.plan",
+            f"the scene's start ({sc.start[0]:g}, {sc.start[1]:g}) is not the leaders' centroid "
+            f"({centre[0]:g}, {centre[1]:g})",
+        )
+    try:
+        res = plan(sc.start, sc.goal, sc.discs, robot_radius=sc.robot_radius, prune=sc.prune)
+    except InputError as e:
+        raise InputError(f"leaders.plan ({file}): {e.field}", e.problem) from None
+    if not res.reachable:
+        raise InputError("leaders.plan", f"{file}: the goal cannot be reached from the start")
+    return np.asarray(res.path.polyline, dtype=float), np.asarray(sc.discs, dtype=float)
+
+
+#: ``[avoidance] method`` -> the safety stage it runs
+AVOIDANCE_STAGES = {"cones": "heading-cones", "barrier": "barrier-certificates"}
+
+
 def _avoidance(
     m: ScenarioModel, safety: tuple[PluginSpec, ...], fields: list[str]
 ) -> tuple[tuple[PluginSpec, ...], list[str]]:
-    """``[avoidance] method = "cones" | "none"`` plus the stage's keys: the
-    ``heading-cones`` stage run before the ``[[safety]]`` stages."""
+    """``[avoidance] method = "cones" | "barrier" | "none"`` plus the stage's keys:
+    the ``heading-cones`` or ``barrier-certificates`` stage, run before the
+    ``[[safety]]`` stages."""
     table = dict(m.avoidance or {})
     method = table.pop("method", "cones")
     if PROTOCOLS.get(m.protocol).objective != "corners":
         raise InputError("avoidance", f"protocol '{m.protocol}' has no leader-follower avoidance")
-    if method not in ("cones", "none"):
+    if not isinstance(method, str) or method not in (*AVOIDANCE_STAGES, "none"):
         raise InputError(
-            "avoidance.method",
-            f"must be 'cones' or 'none', not {method!r} (barrier certificates are not "
-            "implemented yet)",
+            "avoidance.method", f"must be 'cones', 'barrier' or 'none', not {method!r}"
         )
-    if any(s.name == "heading-cones" for s in safety):
-        raise InputError("avoidance", "give the heading cones once: here or in [[safety]]")
+    given = [s.name for s in safety if s.name in AVOIDANCE_STAGES.values()]
+    if given:
+        raise InputError(
+            "avoidance", f"give the avoidance once: here or as [[safety]] stage {given[0]!r}"
+        )
     if method == "none":
         if table:
             raise InputError(f"avoidance.{next(iter(table))}", "method = 'none' takes no keys")
         return safety, fields
-    spec = PluginSpec(
-        "heading-cones", validate_options(SAFETY.get("heading-cones").Options, table, "avoidance")
-    )
+    name = AVOIDANCE_STAGES[method]
+    spec = PluginSpec(name, validate_options(SAFETY.get(name).Options, table, "avoidance"))
     return (spec, *safety), ["avoidance", *fields]
 
 

@@ -239,7 +239,7 @@ def _distinct_sites(
 
 
 def corner_reference(
-    starts: np.ndarray, corners: np.ndarray, centre: np.ndarray, grid: int = 720
+    starts: np.ndarray, corners: np.ndarray, centre: np.ndarray, grid: int | None = None
 ) -> float | None:
     """Least total straight-line travel from the followers' starts to the final
     corner set turned about the leader centroid (Chapter 5's centralised reference).
@@ -247,7 +247,12 @@ def corner_reference(
     The leaders stand still, so the polygon cannot move, but it may turn: every
     turn of the corners about ``centre`` is also a polygon of the chosen
     corner range.  The turn is searched on a grid of ``grid`` angles and then
-    refined around the best one; each angle is an exact assignment.
+    refined around the best one; each angle is an exact assignment.  The
+    default grid is 720 angles (0.5 degree) up to 50 followers and
+    ``max(60, 36000 // f)`` beyond: each angle costs an ``f x f`` assignment,
+    and 720 of them took 140 s at 1000 followers; a coarser grid can only
+    miss a better turn, so the reference is then an upper bound on the exact
+    one (a path ratio a little low).
 
     Parameters
     ----------
@@ -276,6 +281,9 @@ def corner_reference(
         r, col = linear_sum_assignment(d)
         return float(d[r, col].sum())
 
+    if grid is None:
+        f = s.shape[0]
+        grid = 720 if f <= 50 else max(60, 36000 // f)
     thetas = np.linspace(0.0, 2.0 * np.pi, grid, endpoint=False)
     values = np.array([cost(t) for t in thetas])
     best = int(np.argmin(values))

@@ -151,6 +151,9 @@ class Brain(ABC):
     sensors: ClassVar[tuple[str, ...]] = ()
     #: safety stages always run after this brain (before the scenario's own)
     default_safety: ClassVar[tuple[str, ...]] = ()
+    #: False: the scenario's ``[[safety]]`` stages do not filter this brain's
+    #: commands (a guide on its path that the others give way to)
+    scenario_safety: ClassVar[bool] = True
     #: True when the team must keep one robot per formation point (no events)
     fixed_team: ClassVar[bool] = False
     #: True only for baselines handed the world at t0 (never a robot's brain)

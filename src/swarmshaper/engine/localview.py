@@ -217,6 +217,17 @@ class ViewBatch:
             return LocalisedView(**kw, pose=pose[i].copy())
         return LocalView(**kw)
 
+    def restricted(self, keys: frozenset[str]) -> ViewBatch:
+        """The same views with only the optional sensors' arrays named in ``keys``
+        (a brain receives only the sensors it declared and the scenario's own)."""
+        if all(k in keys for k in self.extra):
+            return self
+        out = ViewBatch.__new__(ViewBatch)
+        for name in self.__slots__:
+            setattr(out, name, getattr(self, name))
+        out.extra = {k: v for k, v in self.extra.items() if k in keys}
+        return out
+
     def subset(self, rows: np.ndarray) -> ViewBatch:
         """The views of the given rows only (for teams with one brain per role)."""
         rows = np.asarray(rows, dtype=np.intp)

@@ -110,11 +110,19 @@ class SimulationOutput:
 class _Group:
     """The robots of some roles and the brain, stages and workspace they run."""
 
-    def __init__(self, brain: Brain, roles: tuple[int, ...], stages: list[SafetyStage]) -> None:
+    def __init__(
+        self,
+        brain: Brain,
+        roles: tuple[int, ...],
+        stages: list[SafetyStage],
+        keys: frozenset[str] = frozenset(),
+    ) -> None:
         self.brain = brain
         self.roles = roles
         self.stages = stages
         self.workspace = Workspace()
+        #: the optional sensors' arrays these robots receive
+        self.keys = keys
 
 
 class Simulation:
@@ -248,6 +256,8 @@ class Simulation:
                 )
         sensor_names = {s.name for s in sensors}
         self._sensors = list(sensors)
+        # the scenario's sensors reach every robot; a brain's own, only its robots
+        self._common_keys = frozenset(k for s in sensors for k in s.provides)
         needed = {name for b in brains for name in b.sensors} - sensor_names
         if needed:
             from swarmshaper.engine.sensors import SENSORS
@@ -337,7 +347,7 @@ class Simulation:
             self._links, self._batch = self._sense()
         memories = self.world.objects("memory")
         for r in range(self.world.n):
-            memories[r] = self._brain_of_row(r).init_memory(self._batch.view(r))
+            memories[r] = self._brain_of_row(r).init_memory(self._view_of_row(r))
         for g in self._groups:
             g.workspace.changed = np.arange(self.world.n)
         self.world.column("arrived")[:] = False
@@ -350,12 +360,18 @@ class Simulation:
         brains = {id(self._default_brain): self._default_brain}
         brains.update({id(b): b for b in self._brains_by_role.values()})
         self._groups = []
+        self._keys: dict[int, frozenset[str]] = {}
         for bid, codes in role_sets.items():
             b = brains[bid]
             stages = [self._make_stage(name) for name in b.default_safety] + [
-                s for s in self.safety if s.acts_on in ("velocity", "wheels")
+                s for s in self.safety if s.acts_on in ("velocity", "wheels") and b.scenario_safety
             ]
-            self._groups.append(_Group(b, tuple(codes), stages))
+            own = {
+                k for sensor in self._sensors if sensor.name in b.sensors for k in sensor.provides
+            }
+            keys = self._common_keys | own
+            self._groups.append(_Group(b, tuple(codes), stages, frozenset(keys)))
+            self._keys[id(b)] = frozenset(keys)
         self._single = len(self._groups) == 1
 
     def _make_stage(self, name: str) -> SafetyStage:
@@ -395,6 +411,11 @@ class Simulation:
             ms += g.brain.extra_measures()
         ms += self._extra_measures
         self._measures = {m.name: m for m in ms}
+
+    def _view_of_row(self, r: int, brain: Brain | None = None) -> LocalView:
+        """Row r's view of the prepared batch, with the sensors its brain receives."""
+        b = self._brain_of_row(r) if brain is None else brain
+        return self._batch.restricted(self._keys[id(b)]).view(r)
 
     def _brain_of_row(self, r: int) -> Brain:
         if self._single:
@@ -458,7 +479,7 @@ class Simulation:
                 continue
             tick = max(1, rows_a.size // 100)
             for k, r in enumerate(rows_a.tolist()):
-                self._claims[r] = g.brain.arrive(self._batch.view(r))
+                self._claims[r] = g.brain.arrive(self._view_of_row(r, g.brain))
                 if progress is not None and (k + 1) % tick == 0:
                     progress("init", k + 1, rows_a.size)
 
@@ -570,12 +591,12 @@ class Simulation:
         memories = w.objects("memory")
         need = np.flatnonzero(w.column("needs_memory"))
         for r in need.tolist():
-            memories[r] = self._brain_of_row(r).init_memory(self._batch.view(r))
+            memories[r] = self._brain_of_row(r).init_memory(self._view_of_row(r))
         w.column("needs_memory")[need] = False
         arrived = np.flatnonzero(w.column("arrived"))
         for r in arrived.tolist():
             brain = self._brain_of_row(r)
-            self._claims[r] = brain.arrive(self._batch.view(r))
+            self._claims[r] = brain.arrive(self._view_of_row(r, brain))
             self.recorder.event(self.step_index, int(w.uid[r]), "init", -1, int(self._claims[r]))
         w.column("needs_memory")[arrived] = True
         self._arriving = arrived
@@ -654,7 +675,9 @@ class Simulation:
         uid = self.world.uid
         rec = self.recorder
         k = self.step_index
+        full = batch
         for g in self._groups:
+            batch = full.restricted(g.keys)
             rows = self._group_rows(g)
             sub = batch if rows is None else batch.subset(rows)
             trig = np.flatnonzero(g.brain.triggered(sub, self._rng_trigger))
@@ -717,7 +740,8 @@ class Simulation:
         reports: dict[str, float] = {}
         for g in self._groups:
             rows = self._group_rows(g)
-            sub = batch if rows is None else batch.subset(rows)
+            gb = batch.restricted(g.keys)
+            sub = gb if rows is None else gb.subset(rows)
             mems = memories if rows is None else [memories[r] for r in rows.tolist()]
             if rows is not None:
                 ws_changed = g.workspace.changed
@@ -769,7 +793,7 @@ class Simulation:
             self._arriving = np.empty(0, dtype=np.intp)
             self._prepare()
         b = self._batch
-        return {int(b.uid[r]): b.view(r) for r in range(b.n)}
+        return {int(b.uid[r]): self._view_of_row(r) for r in range(b.n)}
 
     def resolve_labels(self) -> dict[int, dict[int, int]]:
         """For analysis only: ``{observer uid: {neighbour label: neighbour uid}}``.

@@ -13,7 +13,14 @@ Summary keys: ``collisions`` (onsets of a pair of bodies overlapping),
 (smallest gap between two bodies, m; negative when they overlapped),
 ``final_displacement_error`` and ``final_angle_error`` (per follower, uid
 order), ``t_formation`` (first time every follower was within its tolerance
-of kappa) and ``formation_reached`` (within both tolerances at the end).
+of kappa), ``formation_reached`` (within both tolerances at the end, and,
+for moving leaders, their centroid at its goal), ``error_series`` (each
+follower's errors over time) and, while the leaders move after the followers
+first reached the formation,
+``tracking_error_mean``/``_max`` (followers' mean/largest displacement
+error), ``tracking_lag`` (the mean error along the leaders' direction of
+motion, m; positive when the followers trail) and ``tracking_lag_s`` (that
+lag over the leaders' mean speed).
 """
 
 from __future__ import annotations
@@ -87,6 +94,14 @@ class LeaderFollowerMeasure(Measure):
         R of the neighbour sensor.
     arena
         ``(xmin, ymin, xmax, ymax)`` or None (no borders to violate).
+    goal
+        ``(2,)`` where the leaders' centroid ends its path (moving leaders),
+        or None (they stand still).  Cornering counts as converged only once
+        the centroid is within ``goal_tolerance`` of it.
+    goal_tolerance
+        (m), with ``goal``.
+    series_period
+        The per-follower error series keep one sample per this many seconds.
     """
 
     name = "leader_follower"
@@ -96,10 +111,31 @@ class LeaderFollowerMeasure(Measure):
         corners: CornerFormation,
         sensing_range: float,
         arena: tuple[float, float, float, float] | None = None,
+        *,
+        goal: np.ndarray | None = None,
+        goal_tolerance: float = 0.0,
+        series_period: float = 0.25,
     ) -> None:
         self.corners = corners
         self.sensing_range = float(sensing_range)
         self.arena = arena
+        self.goal = None if goal is None else np.asarray(goal, dtype=float)
+        self.goal_tolerance = float(goal_tolerance)
+        self.series_period = float(series_period)
+        self._next_sample = 0.0
+        #: per-follower samples: times, uids, displacement and angle errors
+        self._t: list[float] = []
+        self._err: list[dict[int, float]] = []
+        self._ang: list[dict[int, float]] = []
+        # tracking while the leaders move: error, lag along their motion, speed
+        self._prev_centre: np.ndarray | None = None
+        self._moving_steps = 0
+        self._moving_time = 0.0
+        self._track_err_sum = 0.0
+        self._track_err_max = 0.0
+        self._lag_sum = 0.0
+        self._speed_sum = 0.0
+        self._last_t: float | None = None
         self.converged = False
         self.t_formation: float | None = None
         self.collisions = 0
@@ -137,6 +173,40 @@ class LeaderFollowerMeasure(Measure):
             self.converged = within and bool(np.all(ang <= atol))
         else:
             self.converged = False
+        if self.goal is not None:
+            at_goal = self.centre is not None and bool(
+                np.hypot(*(self.centre - self.goal)) <= self.goal_tolerance + 1e-9
+            )
+            self.converged = self.converged and at_goal
+        self._track(frame.t, x[fol], kappa, err)
+        if frame.t >= self._next_sample - 1e-9:
+            self._next_sample = frame.t + self.series_period
+            uids = self.follower_uids.tolist()
+            self._t.append(float(frame.t))
+            self._err.append(dict(zip(uids, err.tolist(), strict=True)))
+            self._ang.append(dict(zip(uids, ang.tolist(), strict=True)))
+
+    def _track(self, t: float, x: np.ndarray, kappa: np.ndarray, err: np.ndarray) -> None:
+        """Errors while the leaders' centroid moves, once the followers first cornered
+        it (``t_formation``); the lag is the error along the centroid's motion."""
+        c, prev, t0 = self.centre, self._prev_centre, self._last_t
+        self._prev_centre, self._last_t = (None if c is None else c.copy()), t
+        if c is None or prev is None or t0 is None or t <= t0 or err.size == 0:
+            return
+        if self.t_formation is None:  # still forming: not yet an escort
+            return
+        v = (c - prev) / (t - t0)
+        speed = float(np.hypot(*v))
+        if speed <= 1e-6 or not np.all(np.isfinite(err)):
+            return
+        u = v / speed
+        self._moving_steps += 1
+        self._moving_time += t - t0
+        self._track_err_sum += float(err.mean())
+        self._track_err_max = max(self._track_err_max, float(err.max()))
+        # a follower behind its desired point along the motion lags (positive)
+        self._lag_sum += float(((kappa - x) @ u).mean())
+        self._speed_sum += speed
 
     def _bodies(self, w: World, x: np.ndarray, radius: np.ndarray) -> None:
         n = x.shape[0]
@@ -196,4 +266,48 @@ class LeaderFollowerMeasure(Measure):
             "t_formation": None if self.t_formation is None else round(float(self.t_formation), 10),
             "formation_reached": bool(self.converged),
             "follower_uids": [int(u) for u in self.follower_uids],
+            **self._tracking_summary(),
+            "error_series": self.error_series(),
+        }
+
+    def _tracking_summary(self) -> dict[str, Any]:
+        k = self._moving_steps
+        if k == 0:
+            return {
+                "tracking_error_mean": None,
+                "tracking_error_max": None,
+                "tracking_lag": None,
+                "tracking_lag_s": None,
+                "tracking_time": 0.0,
+            }
+        lag = self._lag_sum / k
+        return {
+            "tracking_error_mean": round(self._track_err_sum / k, 6),
+            "tracking_error_max": round(self._track_err_max, 6),
+            "tracking_lag": round(lag, 6),
+            "tracking_lag_s": round(lag / (self._speed_sum / k), 6),
+            "tracking_time": round(self._moving_time, 6),
+        }
+
+    def error_series(self) -> dict[str, Any]:
+        """Each follower's displacement and view-angle errors over time (Figures
+        5.10-5.11), one sample per ``series_period``: ``t`` ``(s,)``, ``follower_uids``
+        ``(f,)`` (every follower ever sampled) and ``displacement``, ``angle``
+        ``(s, f)`` lists (None where a follower was absent)."""
+        uids = sorted({u for row in self._err for u in row})
+
+        def table(rows: list[dict[int, float]]) -> list[list[float | None]]:
+            return [
+                [
+                    None if (v := row.get(u)) is None or not np.isfinite(v) else round(v, 6)
+                    for u in uids
+                ]
+                for row in rows
+            ]
+
+        return {
+            "t": [round(t, 10) for t in self._t],
+            "follower_uids": uids,
+            "displacement": table(self._err),
+            "angle": table(self._ang),
         }

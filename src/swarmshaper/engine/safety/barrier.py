@@ -55,10 +55,17 @@ by (1)).  The QP is::
 the way the plant scales it, same factor on both wheels).  A robot with no
 obstacle within R', or whose nominal already satisfies every row, keeps its
 command as it is (the QP's answer would be ``u_nom``); otherwise ``u`` is
-mapped back to wheels and clipped to the wheel limit.  An infeasible QP
-(bodies already inside ``D`` from two sides, or an obstacle exactly at the
-projection point) brakes the robot, wheels to 0, and is counted in
-:attr:`BarrierCertificates.stats`.
+mapped back to wheels and clipped to the wheel limit.  (4) can be
+infeasible: a robot already inside ``D`` of two obstacles (a random start
+in an arena's corner, where the projection allowance ``l`` puts it inside
+``D`` of both walls), for which the recovery rate ``gamma |h|`` asks more
+than the wheel limit gives.  With ``relax`` (default) it is solved again
+with every (3) relaxed to ``hdot >= 0`` ("come no nearer", which ``u = 0``
+satisfies), so the robot still backs out as its brain wants; without it,
+or if that fails too, the robot brakes, wheels to 0.  Both are counted in
+:attr:`BarrierCertificates.stats` (``relaxed``, ``infeasible``).  Braking
+for ever was what happened at the corner start of seed 4 of Section 5.7's
+Scenario 1 before ``relax``: the follower never moved.
 
 Solvers (``solver``): ``"exact-2d"`` solves every robot's (4) in closed form
 by enumeration of the active set (the optimum of a strictly convex QP in two
@@ -105,7 +112,9 @@ class BarrierOptions(StrictModel):
     cones); ``margin`` (m) added to the sum of radii; ``gamma`` (1/s): the
     barrier gain of (3); ``projection``: l (m; default half the body radius);
     ``solver``: the QP solver (module docstring); ``borders``: avoid the walls
-    the ``borders`` sensor reports."""
+    the ``borders`` sensor reports; ``relax``: when (4) is infeasible, solve it
+    again with every (3) relaxed to ``hdot >= 0`` (come no nearer) instead of
+    braking at once (false: the strict reading, brake)."""
 
     range: Positive | None = None
     margin: NonNegative = 0.0
@@ -113,6 +122,7 @@ class BarrierOptions(StrictModel):
     projection: Positive | None = None
     solver: Solver = "exact-2d"
     borders: bool = True
+    relax: bool = True
 
 
 def nominal_u(
@@ -260,15 +270,11 @@ class BarrierCertificates(SafetyStage):
 
     def __init__(self, context, options=None) -> None:
         super().__init__(context, options)
-        if context.wheel_base is None:
-            raise ValueError(
-                "the barrier-certificates stage needs SafetyContext.wheel_base (two-wheeled robots)"
-            )
         if self.avoidance_range <= 0.0:
             raise ValueError("the barrier-certificates stage needs a range or a body radius")
         if self.projection <= 0.0:
             raise ValueError("the barrier-certificates stage needs a projection or a body radius")
-        self.stats = {"qp": 0, "infeasible": 0}
+        self.stats = {"qp": 0, "relaxed": 0, "infeasible": 0}
         o = self.options
         self._qp = None if o.solver == "exact-2d" else qp_solver(o.solver)
 
@@ -341,8 +347,12 @@ class BarrierCertificates(SafetyStage):
         return A, b
 
     def apply(self, batch, command, rng):
-        if batch.heading is None:
-            raise ValueError("the barrier-certificates stage needs two-wheeled robots")
+        # checked here, not at construction: a wheels stage never runs on velocity robots
+        if batch.heading is None or self.context.wheel_base is None:
+            raise ValueError(
+                "the barrier-certificates stage needs two-wheeled robots "
+                "(headings and SafetyContext.wheel_base)"
+            )
         n = batch.n
         command = np.asarray(command, dtype=float)
         out = np.array(command, copy=True)
@@ -376,15 +386,29 @@ class BarrierCertificates(SafetyStage):
         starts = np.zeros(n + 1, dtype=np.intp)
         np.cumsum(counts, out=starts[1:])
         u, ok = self._solve(robots, own, A, b, starts, counts, u_nom, e)
+        relaxed = 0
+        if self.options.relax and not ok.all():
+            # (4) infeasible (already inside D, the wheel limit too tight to recover at
+            # the rate gamma asks): relax (3) to "come no nearer", hdot >= 0, which
+            # u = 0 satisfies, and move as near the nominal as that allows
+            bad = np.flatnonzero(~ok)
+            # an obstacle on the projection point (a zero row) gives no direction: it
+            # stays unsatisfiable, and the robot brakes
+            b_relaxed = np.where(A.any(axis=1), np.maximum(b, 0.0), b)
+            u2, ok2 = self._solve(robots[bad], own, A, b_relaxed, starts, counts, u_nom, e)
+            u[bad[ok2]], ok[bad[ok2]] = u2[ok2], True
+            relaxed = int(np.count_nonzero(ok2))
         wheels = u_to_wheels(u, e[robots], base, l_)
         if vmax is not None:
             wheels = np.clip(wheels, -vmax, vmax)
         wheels[~ok] = 0.0  # infeasible: brake
         self.stats["qp"] += int(robots.size)
+        self.stats["relaxed"] += relaxed
         self.stats["infeasible"] += int(np.count_nonzero(~ok))
         out[robots] = wheels
         diff = np.abs(out - command).max(axis=1)
         changed = diff > 1e-9 * (1.0 + np.abs(command).max(axis=1))
+        out[~changed] = command[~changed]  # a row left alone keeps its command exactly
         return out, changed
 
     def _solve(self, robots, own, A, b, starts, counts, u_nom, e):

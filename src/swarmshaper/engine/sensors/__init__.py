@@ -62,6 +62,8 @@ class Sensor:
 
     name: ClassVar[str] = ""
     Options: ClassVar[type[StrictModel]] = NoOptions
+    #: the names of the arrays :meth:`read` fills
+    provides: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, options: StrictModel | None = None, sensing_range: float = np.inf) -> None:
         self.options = options if options is not None else self.Options()

@@ -27,6 +27,7 @@ class BorderSensor(Sensor):
 
     name = "borders"
     Options = BorderOptions
+    provides = ("border_offsets", "borders")
 
     def read(self, ctx, rng):
         if ctx.arena is None:

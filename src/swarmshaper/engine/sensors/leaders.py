@@ -22,6 +22,7 @@ class LeaderSensor(Sensor):
 
     name = "leaders"
     Options = LeaderOptions
+    provides = ("leader_offsets", "leaders")
 
     def read(self, ctx, rng):
         x = ctx.positions

@@ -27,6 +27,7 @@ class Localisation(Sensor):
 
     name = "localisation"
     Options = LocalisationOptions
+    provides = ("pose",)
 
     def read(self, ctx, rng):
         n = ctx.positions.shape[0]
