@@ -668,7 +668,7 @@ class _Scene:
         self.background = self.canvas.copy_from_bbox(fig.bbox)
         self.size = (int(self.canvas.get_width_height()[0]), int(self.canvas.get_width_height()[1]))
 
-        # world -> pixel (column, row from the top), and disc sizes in points^2
+        # world -> pixel (column, row from the top), and sizes in pixels
         t = ax.transData
         o, ex, ey = t.transform([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
         h_px = self.size[1]
