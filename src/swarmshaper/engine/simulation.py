@@ -824,6 +824,14 @@ class Simulation:
         """One measure object by name."""
         return self._measures[name]
 
+    def has_measure(self, name: str) -> bool:
+        """Whether the run has a measure of that name."""
+        return name in self._measures
+
+    def rule_holds(self) -> bool:
+        """Whether the stop rule holds now (a run can also end at ``t_max``)."""
+        return bool(self.stop_rule(self._measures, self.stop_params))
+
     def start_positions(self, uids: np.ndarray) -> np.ndarray:
         """``(k, 2)`` where each robot started (its join position for joiners)."""
         return np.array([self._start_of[int(u)] for u in uids]).reshape(-1, 2)
