@@ -239,6 +239,57 @@ def animate_cmd(
     )
 
 
+@cli.command("replay")
+@click.argument("recording", type=click.Path(path_type=Path))
+@click.option(
+    "--out",
+    "out",
+    type=click.Path(path_type=Path),  # checked by replay, in the one-line error format
+    default=None,
+    help="The page, .html or .htm [default: RECORDING with suffix .html].",
+)
+@click.option(
+    "--max-samples",
+    type=click.IntRange(min=2),
+    default=2000,
+    show_default=True,
+    help="Keep at most this many samples (evenly spaced).",
+)
+@click.option(
+    "--max-rows",
+    type=click.IntRange(min=1),
+    default=2_000_000,
+    show_default=True,
+    help="Keep at most this many robot-samples in all (bounds the file: ~16 bytes each).",
+)
+@click.option(
+    "--range",
+    "sensing_range",
+    type=float,
+    default=None,
+    help="Sensing range R for the links [default: the recording's, else no links].",
+)
+def replay_cmd(
+    recording: Path,
+    out: Path | None,
+    max_samples: int,
+    max_rows: int,
+    sensing_range: float | None,
+) -> None:
+    """Write a self-contained HTML replay of a RECORDING (a recording.npz of `simulate --out`)."""
+    from swarmshaper.analysis.replay import replay
+    from swarmshaper.errors import one_line
+
+    try:
+        path = replay(
+            recording, out, max_samples=max_samples, max_rows=max_rows, sensing_range=sensing_range
+        )
+    except InputError as e:
+        _fail_input(e)
+    size = path.stat().st_size
+    click.echo(f"wrote {one_line(path)}: {size / 1e6:.2f} MB")
+
+
 @cli.group()
 def reproduce() -> None:
     """Regenerate a thesis chapter's simulation study."""
