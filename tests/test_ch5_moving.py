@@ -252,6 +252,7 @@ def test_reproduce_ch5_writes_the_figures_and_tables(tmp_path):
     names = {p.name for p in paths}
     assert {"fig_5_9_scenario1.png", "fig_5_16_5_17_errors_scenario3.png"} <= names
     assert "table_avoidance.md" in names and "summary.md" in names
+    assert (tmp_path / "fig_5_9_scenario1.gif").stat().st_size > 10_000
     import json
 
     s = json.loads((tmp_path / "summary.json").read_text())

@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from swarmshaper.runner import JSON_KEYS
@@ -36,8 +37,18 @@ def test_simulate_out_writes_files(tmp_path):
     out = tmp_path / "run"
     p = cli("simulate", EXAMPLE, "--out", out)
     assert p.returncode == 0, p.stderr
-    for f in ("summary.json", "recording.npz", "trajectories.png"):
+    for f in ("summary.json", "recording.npz", "trajectories.png", "run.gif"):
         assert (out / f).stat().st_size > 0
+    import imageio.v3 as iio
+
+    # a short video of the whole 60 s run: 10 s at 10 frames a second
+    frames = iio.imread(out / "run.gif", index=None)
+    assert frames.shape[0] == 100
+    assert not np.array_equal(frames[0], frames[-1])  # the robots moved
+    p = cli("simulate", EXAMPLE, "--out", tmp_path / "quiet", "--no-video")
+    assert p.returncode == 0, p.stderr
+    assert not (tmp_path / "quiet" / "run.gif").exists()
+    assert (tmp_path / "quiet" / "trajectories.png").exists()
 
 
 def _base() -> str:

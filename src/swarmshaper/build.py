@@ -170,7 +170,12 @@ def build_simulation(
             sc.adapter.options, o.wheel_base, getattr(o, "max_wheel_speed", None)
         )
     sensors = [SENSORS.get(name)(None, sc.sensing.range) for name in sc.sensors]
-    meta = {"scenario": sc.name, "protocol": sc.protocol, "seed": sc.seed}
+    meta = {
+        "scenario": sc.name,
+        "protocol": sc.protocol,
+        "seed": sc.seed,
+        "sensing_range": float(sc.sensing.range),
+    }
     meta.update(overrides.pop("meta", {}))
     headings = None
     if isinstance(sc.headings, str):  # "random": drawn with the start

@@ -81,10 +81,15 @@ def cli() -> None:
     "out_dir",
     type=click.Path(file_okay=False, path_type=Path),
     default=None,
-    help="Write summary.json, recording.npz and trajectories.png here.",
+    help="Write summary.json, recording.npz, trajectories.png and run.gif here.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print exactly one JSON object on stdout.")
-def simulate(scenario: Path, seed: int | None, out_dir: Path | None, as_json: bool) -> None:
+@click.option(
+    "--no-video", is_flag=True, help="With --out: skip the short run.gif (docs/viewer.md)."
+)
+def simulate(
+    scenario: Path, seed: int | None, out_dir: Path | None, as_json: bool, no_video: bool
+) -> None:
     """Run one SCENARIO (a TOML file)."""
     from swarmshaper.limits import display_text
     from swarmshaper.outdir import check_out_dir
@@ -108,7 +113,7 @@ def simulate(scenario: Path, seed: int | None, out_dir: Path | None, as_json: bo
         close()
     if out_dir is not None:
         try:
-            result.save(out_dir)  # all files or none
+            result.save(out_dir, video=not no_video)  # all files or none
         except InputError as e:
             _fail_input(e)
     m = result.metrics
@@ -124,7 +129,8 @@ def simulate(scenario: Path, seed: int | None, out_dir: Path | None, as_json: bo
             f"path ratio {_fmt(m['path_ratio'], '.3f')}; remaps {m['remaps']}"
         )
         if out_dir is not None:
-            click.echo(f"wrote {out_dir}/summary.json, recording.npz, trajectories.png")
+            video = "" if no_video else ", run.gif"
+            click.echo(f"wrote {out_dir}/summary.json, recording.npz, trajectories.png{video}")
 
 
 @cli.command("plan")
@@ -317,14 +323,17 @@ def reproduce() -> None:
     show_default=True,
     help="Root seed; runs get seeds from SeedSequence(seed).spawn.",
 )
-def reproduce_ch2(runs: int, out_dir: Path, seed: int) -> None:
+@click.option("--no-video", is_flag=True, help="Skip the short GIFs of the study's runs.")
+def reproduce_ch2(runs: int, out_dir: Path, seed: int, no_video: bool) -> None:
     """Section 2.4: Tables 2.1-2.2 beside the thesis's, Figures 2.2-2.4, statistics."""
     from swarmshaper.experiments.ch2 import reproduce
     from swarmshaper.outdir import check_out_dir
 
     try:
         check_out_dir(out_dir)
-        paths = reproduce(out_dir, runs=runs, root_seed=seed, progress=sys.stderr.isatty())
+        paths = reproduce(
+            out_dir, runs=runs, root_seed=seed, progress=sys.stderr.isatty(), video=not no_video
+        )
     except InputError as e:
         _fail_input(e)
     for p in paths:
@@ -356,7 +365,8 @@ def reproduce_ch2(runs: int, out_dir: Path, seed: int) -> None:
     show_default=True,
     help="Seeds of the growth and of the failure run.",
 )
-def reproduce_ch3(out_dir: Path, runs: int, seeds: int, team_seeds: int) -> None:
+@click.option("--no-video", is_flag=True, help="Skip the short GIFs of the study's runs.")
+def reproduce_ch3(out_dir: Path, runs: int, seeds: int, team_seeds: int, no_video: bool) -> None:
     """Section 3.6: Table 3.1 beside the thesis's, Figures 3.1-3.3, growth and failure."""
     from swarmshaper.experiments.ch3 import reproduce
     from swarmshaper.outdir import check_out_dir
@@ -366,7 +376,12 @@ def reproduce_ch3(out_dir: Path, runs: int, seeds: int, team_seeds: int) -> None
     except InputError as e:
         _fail_input(e)
     paths = reproduce(
-        out_dir, runs=runs, seeds=seeds, team_seeds=team_seeds, progress=sys.stderr.isatty()
+        out_dir,
+        runs=runs,
+        seeds=seeds,
+        team_seeds=team_seeds,
+        progress=sys.stderr.isatty(),
+        video=not no_video,
     )
     for p in paths:
         click.echo(f"wrote {p}")
@@ -388,7 +403,8 @@ def reproduce_ch3(out_dir: Path, runs: int, seeds: int, team_seeds: int) -> None
     show_default=True,
     help="Also run random formations of 8, 20 and 50 robots with this many seeds.",
 )
-def reproduce_ch4(out_dir: Path, sweep_seeds: int, random_runs: int) -> None:
+@click.option("--no-video", is_flag=True, help="Skip the short GIFs of the study's runs.")
+def reproduce_ch4(out_dir: Path, sweep_seeds: int, random_runs: int, no_video: bool) -> None:
     """Section 4.5: both teams from the exact starts, Figures 4.2-4.7."""
     from swarmshaper.experiments.ch4 import random_study, reproduce
     from swarmshaper.outdir import check_out_dir
@@ -398,7 +414,7 @@ def reproduce_ch4(out_dir: Path, sweep_seeds: int, random_runs: int) -> None:
     except InputError as e:
         _fail_input(e)
     tty = sys.stderr.isatty()
-    paths = reproduce(out_dir, sweep_seeds=sweep_seeds, progress=tty)
+    paths = reproduce(out_dir, sweep_seeds=sweep_seeds, progress=tty, video=not no_video)
     if random_runs:
         paths += random_study(out_dir, runs=random_runs, progress=tty)
     for p in paths:
@@ -420,7 +436,8 @@ def reproduce_ch4(out_dir: Path, sweep_seeds: int, random_runs: int) -> None:
     show_default=True,
     help="Random starts per scenario and avoidance method for the table.",
 )
-def reproduce_ch5(out_dir: Path, seeds: int) -> None:
+@click.option("--no-video", is_flag=True, help="Skip the short GIFs of the study's runs.")
+def reproduce_ch5(out_dir: Path, seeds: int, no_video: bool) -> None:
     """Section 5.7: Scenarios 1-3 (Figs 5.9-5.17), cones vs barriers vs none, an escort."""
     from swarmshaper.experiments.ch5 import reproduce
     from swarmshaper.outdir import check_out_dir
@@ -429,7 +446,7 @@ def reproduce_ch5(out_dir: Path, seeds: int) -> None:
         check_out_dir(out_dir)
     except InputError as e:
         _fail_input(e)
-    for p in reproduce(out_dir, seeds=seeds, progress=sys.stderr.isatty()):
+    for p in reproduce(out_dir, seeds=seeds, progress=sys.stderr.isatty(), video=not no_video):
         click.echo(f"wrote {p}")
 
 

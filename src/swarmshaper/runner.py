@@ -19,7 +19,16 @@ from swarmshaper.build import build_simulation, seeds, start_positions
 from swarmshaper.engine.recorder import Recording
 from swarmshaper.scenario import Scenario, load_scenario
 
-__all__ = ["RunResult", "run", "result_of", "run_file", "start_positions", "seeds", "JSON_KEYS"]
+__all__ = [
+    "RunResult",
+    "run",
+    "result_of",
+    "run_file",
+    "short_video",
+    "start_positions",
+    "seeds",
+    "JSON_KEYS",
+]
 
 #: the keys ``simulate --json`` always prints
 JSON_KEYS = (
@@ -89,8 +98,9 @@ class RunResult:
     recording: Recording
     start: np.ndarray
 
-    def save(self, out_dir: str | Path, *, figure: bool = True) -> list[Path]:
-        """Write ``summary.json``, ``recording.npz`` and (optionally) ``trajectories.png``.
+    def save(self, out_dir: str | Path, *, figure: bool = True, video: bool = False) -> list[Path]:
+        """Write ``summary.json``, ``recording.npz`` and (optionally) ``trajectories.png``
+        and ``run.gif`` (:func:`short_video`).
 
         Everything is rendered first and written all together, so a failure
         leaves nothing behind (:func:`swarmshaper.outdir.write_files`).
@@ -112,7 +122,29 @@ class RunResult:
             png = io.BytesIO()
             plot_run(self.recording, png)
             files["trajectories.png"] = png.getvalue()
+        if video:
+            files["run.gif"] = short_video(self.recording)
         return write_files(out_dir, files)
+
+
+#: the short GIF beside a run's figure: at most this long (s), at this frame rate
+SHORT_VIDEO_SECONDS = 10.0
+SHORT_VIDEO_FPS = 10.0
+
+
+def short_video(recording: Recording, sensing_range: float | None = None) -> bytes:
+    """A GIF of the whole run, at most :data:`SHORT_VIDEO_SECONDS` long at
+    :data:`SHORT_VIDEO_FPS` (``swarmshaper animate`` makes longer or finer ones)."""
+    import tempfile
+
+    from swarmshaper.analysis.animate import animate
+
+    span = float(recording.times[-1] - recording.times[0]) if recording.times.size else 0.0
+    speed = max(1.0, span / SHORT_VIDEO_SECONDS)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "run.gif"
+        animate(recording, path, fps=SHORT_VIDEO_FPS, speed=speed, sensing_range=sensing_range)
+        return path.read_bytes()
 
 
 Progress = Callable[[str, float, float], None]

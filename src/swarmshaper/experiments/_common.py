@@ -10,7 +10,7 @@ from typing import Any, TypeVar
 
 J = TypeVar("J")
 
-__all__ = ["run_parallel", "save_figure"]
+__all__ = ["run_parallel", "save_figure", "save_video"]
 
 
 def run_parallel(
@@ -49,4 +49,12 @@ def save_figure(fig: Any, path: Path) -> Path:
 
     fig.savefig(path, dpi=120)
     plt.close(fig)
+    return path
+
+
+def save_video(recording: Any, path: Path, sensing_range: float | None = None) -> Path:
+    """Write the short GIF of a recorded run (:func:`swarmshaper.runner.short_video`)."""
+    from swarmshaper.runner import short_video
+
+    path.write_bytes(short_video(recording, sensing_range))
     return path

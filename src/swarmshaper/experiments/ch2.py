@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmshaper.experiments._common import run_parallel, save_figure
+from swarmshaper.experiments._common import run_parallel, save_figure, save_video
 from swarmshaper.runner import run
 from swarmshaper.scenario import Scenario, scenario_from_dict
 
@@ -188,8 +188,10 @@ def reproduce(
     root_seed: int = 0,
     progress: bool = False,
     workers: int | None = None,
+    video: bool = True,
 ) -> list[Path]:
-    """Run the Section 2.4 study and write its tables and figures.
+    """Run the Section 2.4 study and write its tables and figures (and, with
+    ``video``, a short GIF of each Figure 2.2 run).
 
     Parameters
     ----------
@@ -331,11 +333,13 @@ def reproduce(
                 ]
             )
     written.append(out / "statistics.csv")
-    written += _figures(out, seeds[0], by)
+    written += _figures(out, seeds[0], by, video)
     return written
 
 
-def _figures(out: Path, seed: int, by: dict[str, list[dict[str, Any]]]) -> list[Path]:
+def _figures(
+    out: Path, seed: int, by: dict[str, list[dict[str, Any]]], video: bool = False
+) -> list[Path]:
     from swarmshaper.analysis.plots import _plt, plot_degree, plot_objective_map, plot_paths
 
     plt = _plt()
@@ -348,6 +352,8 @@ def _figures(out: Path, seed: int, by: dict[str, list[dict[str, Any]]]) -> list[
         plot_paths(rec, ax, title=f"Figure 2.2 analogue: paths under {p} (seed {seed})")
         f = out / f"fig_2_2_paths_{p}.png"
         paths.append(save_figure(fig, f))
+        if video:
+            paths.append(save_video(rec, f.with_suffix(".gif"), THESIS["sensing_range"]))
     fig, ax = plt.subplots(figsize=(6, 6), constrained_layout=True)
     plot_objective_map(np.asarray(THESIS["objective_map"], float), ax, r=THESIS["control_range"])
     ax.set_title("Figure 2.3 analogue: objective map (grey: pairs within r)")

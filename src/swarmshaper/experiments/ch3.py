@@ -298,8 +298,10 @@ def reproduce(
     t_max: float = 30.0,
     progress: bool = False,
     workers: int | None = None,
+    video: bool = True,
 ) -> list[Any]:
-    """Regenerate Section 3.6 and the growth and failure runs into ``out_dir``.
+    """Regenerate Section 3.6 and the growth and failure runs into ``out_dir``
+    (with ``video``, also ``fig_3_1_trajectories.gif``, the Figure 3.1 run).
 
     Writes ``table_3_1.md`` (our ``runs`` runs of each variant stopped at the
     thesis's t_s, beside the thesis's rows), ``fig_3_1_trajectories.png``,
@@ -318,7 +320,7 @@ def reproduce(
         plot_team_size,
     )
     from swarmshaper.analysis.plots import _plt, plot_paths
-    from swarmshaper.experiments._common import run_parallel, save_figure
+    from swarmshaper.experiments._common import run_parallel, save_figure, save_video
     from swarmshaper.formations.scalable import ScalableFormation
 
     out = Path(out_dir)
@@ -338,6 +340,8 @@ def reproduce(
     rec = first["_recording"]
     for r in table:
         r.pop("_recording", None)
+    if video:
+        written.append(save_video(rec, out / "fig_3_1_trajectories.gif", R))
     plt = _plt()
 
     fig, ax = plt.subplots(figsize=(6.5, 6))

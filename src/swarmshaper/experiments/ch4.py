@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmshaper.experiments._common import run_parallel, save_figure
+from swarmshaper.experiments._common import run_parallel, save_figure, save_video
 from swarmshaper.runner import run
 from swarmshaper.scenario import Scenario, scenario_from_dict
 
@@ -248,8 +248,10 @@ def reproduce(
     sweep_t_max: float = 60.0,
     progress: bool = False,
     workers: int | None = None,
+    video: bool = True,
 ) -> list[Path]:
-    """Run the Section 4.5 study; see the module docstring for the files written."""
+    """Run the Section 4.5 study; see the module docstring for the files written
+    (with ``video``, also a short GIF of team 1 under each protocol)."""
     from swarmshaper.analysis.plots import _plt, plot_objective_map, plot_paths
 
     out = Path(out_dir)
@@ -310,6 +312,10 @@ def reproduce(
         start, D = team(k)
         for p in VARIANTS:
             rec = recordings[(k, p)]
+            if video and k == 1:
+                written.append(
+                    save_video(rec, out / f"fig_4_2_team1_{p}.gif", THESIS["sensing_range"])
+                )
             fig, axes = plt.subplots(
                 1,
                 2,

@@ -17,6 +17,8 @@
 * ``fig_escort.png``, ``fig_escort_errors.png``: ``examples/ch5-escort.toml``,
   three leaders driving a path planned among the Chapter 6 example discs
   with eight followers around them;
+* ``fig_5_9_scenario1.gif`` and ``fig_escort.gif``: short videos of those runs
+  (``video``);
 * ``summary.json`` and ``summary.md``: the thesis's statements beside ours
   (Section 5.7 prints no numbers: its figures show every follower reaching
   its desired point without a collision).
@@ -31,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmshaper.experiments._common import run_parallel, save_figure
+from swarmshaper.experiments._common import run_parallel, save_figure, save_video
 
 __all__ = ["METHODS", "TEAMS", "avoidance_table", "reproduce", "team_scenario"]
 
@@ -166,8 +168,8 @@ def _final_kappa(res: Any, sc: Any) -> np.ndarray:
     return kappa
 
 
-def escort(out: Path) -> tuple[dict[str, Any], list[Path]]:
-    """Run ``examples/ch5-escort.toml``; its summary and figures."""
+def escort(out: Path, video: bool = False) -> tuple[dict[str, Any], list[Path]]:
+    """Run ``examples/ch5-escort.toml``; its summary and figures (and GIF)."""
     import matplotlib.pyplot as plt
 
     from swarmshaper.analysis.ch5_plots import plot_cornering, plot_error_series
@@ -202,6 +204,8 @@ def escort(out: Path) -> tuple[dict[str, Any], list[Path]]:
     axes[0].set_title("escort: displacement errors (dotted: the leaders set off)")
     axes[1].set_title("escort: view-angle errors")
     written.append(save_figure(fig, out / "fig_escort_errors.png"))
+    if video:
+        written.append(save_video(res.recording, out / "fig_escort.gif", sc.sensing.range))
     keys = (
         "converged",
         "sim_time",
@@ -231,9 +235,10 @@ def reproduce(
     progress: bool = False,
     workers: int | None = None,
     escort_run: bool = True,
+    video: bool = True,
 ) -> list[Path]:
     """Write the Section 5.7 figures, the avoidance table and (``escort_run``) the
-    escort run."""
+    escort run; with ``video``, short GIFs of Scenario 1 and of the escort."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -261,12 +266,14 @@ def reproduce(
             )
         }
         written += _run_figures(res, sc, f"{team}, seed 0, heading cones", out, names)
+        if video and team == next(iter(TEAMS)):
+            written.append(save_video(res.recording, out / f"{names[0]}.gif", sc.sensing.range))
     rows = avoidance_table(seeds, methods, workers=workers, progress=progress)
     summary["avoidance"] = rows
     (out / "table_avoidance.md").write_text(_table_md(rows))
     written.append(out / "table_avoidance.md")
     if escort_run:
-        summary["escort"], figs = escort(out)
+        summary["escort"], figs = escort(out, video)
         written += figs
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     written.append(out / "summary.json")
