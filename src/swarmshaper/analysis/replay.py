@@ -7,7 +7,10 @@ sensing links, labels and trails; robots on a ``<canvas>`` as discs of their
 body radius (points when it is 0), leaders red, heading ticks, the
 formation's fitted target points, and under the arena the error series (as
 :mod:`swarmshaper.analysis.animate` picks it) with a cursor, plus the mean
-wheel speeds for two-wheeled recordings.
+wheel speeds for two-wheeled recordings.  Links are drawn for teams of at
+most 2000 robots when the sensing range is known; labels for at most 200
+(on by default up to 30); trails (the last 5 simulated seconds) are on by
+default up to 2000 robots.
 
 Data.  The ragged samples are embedded as base64 of little-endian typed
 arrays in one JSON block: positions ``float32`` ``(S, 2)``, uids ``uint16``
