@@ -22,7 +22,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # -- recordings -----------------------------------------------------------------------------------
 def synthetic(
-    n: int = 12, k: int = 40, *, heading: bool = True, ragged: bool = True, seed: int = 0
+    n: int = 12,
+    k: int = 40,
+    *,
+    heading: bool = True,
+    ragged: bool = True,
+    seed: int = 0,
+    radius: float = 0.3,
 ) -> Recording:
     """``n`` robots on circles over ``k`` samples; with ``ragged`` the last two join at
     sample 10 and uid 1 leaves after sample 25; uid 0 is a leader."""
@@ -54,7 +60,7 @@ def synthetic(
         formation,
         {"scenario": "synthetic", "protocol": "none", "seed": seed, "sensing_range": 12.0},
         [1] + [2] * (n - 1),
-        [0.3] * n,
+        [radius] * n,
     )
 
 
@@ -357,5 +363,24 @@ def test_browser_synthetic_interpolation(browser, tmp_path):
         _check_positions(page, rec, t)
     page.evaluate("window.swarmshaper.seek(1e9)")
     assert page.evaluate("window.swarmshaper.t") == pytest.approx(rec.times[-1])
+    assert errors == []
+    page.close()
+
+
+@pytest.mark.parametrize("k", [1, 30])
+def test_browser_points_and_a_single_sample(browser, tmp_path, k):
+    """Radius-0 robots are drawn as points; a one-sample recording plays without errors."""
+    rec = synthetic(n=6, k=k, heading=False, ragged=False, radius=0.0)
+    out = replay(rec, tmp_path / "p.html")
+    page, errors = _open(browser, out)
+    t = float(rec.times[-1])
+    _check_positions(page, rec, t)
+    png = page.locator("#arena").screenshot()
+    bg = _pixel(png, 3, 3)
+    for r in page.evaluate("window.swarmshaper.positions()"):
+        p = page.evaluate(f"window.swarmshaper.toPixel({r['x']!r}, {r['y']!r})")
+        assert np.abs(_pixel(png, p["x"], p["y"]) - bg).sum() > 60, r
+    page.click("#play")
+    page.wait_for_timeout(100)
     assert errors == []
     page.close()
