@@ -257,7 +257,7 @@ def animate_cmd(
 @click.option(
     "--max-samples",
     type=click.IntRange(min=2),
-    default=2000,
+    default=10_000,
     show_default=True,
     help="Keep at most this many samples (evenly spaced).",
 )

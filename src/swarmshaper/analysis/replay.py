@@ -17,11 +17,12 @@ arrays in one JSON block: positions ``float32`` ``(S, 2)``, uids ``uint16``
 (``uint32`` beyond 65,535 uids), headings ``int16`` (``round(h / pi * 32767)``)
 and, for teams of at most :data:`MAX_CLAIM_TEAM`, claims ``int32`` for the
 labels.  The page decodes them with ``DataView``/typed arrays.  Long
-recordings are decimated to at most ``max_samples`` samples and
-``max_rows`` robot-samples in all (evenly spaced sample indices, the first
-and the last always kept), which bounds the file: about 16 bytes of base64
-per robot-sample, so the default ``max_rows`` of 2,000,000 keeps a
-10,000-robot run (200 samples) near 32 MB.  A robot that is alive only
+recordings are decimated to at most ``max_samples`` samples (10,000 by
+default) and ``max_rows`` robot-samples in all (2,000,000 by default):
+evenly spaced sample indices, the first and the last always kept.  That
+bounds the file: about 16 bytes of base64 per robot-sample (21 with
+``uint32`` uids, plus 5 with claims), so a 10,000-robot run keeps 200
+samples and its page is about 32 MB.  A robot that is alive only
 between two kept samples does not appear.  The per-step series are thinned
 to at most :data:`MAX_SERIES_POINTS` points.
 
@@ -78,7 +79,7 @@ MAX_CLAIM_TEAM = 200
 MAX_SERIES_POINTS = 4000
 
 #: default cap on the kept samples and on the robot-samples in all
-DEFAULT_MAX_SAMPLES = 2000
+DEFAULT_MAX_SAMPLES = 10_000
 DEFAULT_MAX_ROWS = 2_000_000
 
 _DATA_ID = "swarmshaper-data"
