@@ -521,6 +521,16 @@ def bench_step_cmd(
     )
 
 
+def _add_lab() -> None:
+    """``swarmshaper lab`` lives in :mod:`swarmshaper.lab.cli` (OpenCV loaded lazily)."""
+    from swarmshaper.lab.cli import lab
+
+    cli.add_command(lab)
+
+
+_add_lab()
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``swarmshaper`` console script."""
     from swarmshaper.errors import one_line

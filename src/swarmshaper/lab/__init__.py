@@ -1,0 +1,6 @@
+"""The lab bridge (Section 5.7.2's set-up): overhead-camera poses, and a synthetic camera.
+
+``config``  ``LAB.toml`` (camera, markers, calibration, tracking);
+``poses``   ArUco detection, the pixel -> world homography, pose tracking;
+``render``  the emulator's camera: frames with the markers drawn on them.
+"""

@@ -1,0 +1,180 @@
+"""``LAB.toml``: the camera, the markers and the calibration of a lab set-up.
+
+``swarmshaper lab poses`` needs only these three tables::
+
+    [camera]
+    source = "frames/"          # a folder of images, a video file, or a device number
+    fps = 30.0                  # frame times are k / fps
+
+    [markers]
+    dictionary = "DICT_4X4_50"  # any cv2.aruco predefined dictionary
+    size_m = 0.08               # printed marker side (m)
+    robots = { 1 = 0, 2 = 1 }   # marker id -> robot uid (optional; default: every
+                                # marker not used for the calibration is a robot)
+
+    [calibration]
+    reference = { 40 = [0.0, 0.0], 41 = [2.0, 0.0], 42 = [2.0, 1.5], 43 = [0.0, 1.5] }
+    # or: file = "calib.json"   (a saved 3 x 3 pixel -> world homography)
+    frames = 10                 # frames searched for the reference markers
+
+    [tracking]
+    lost_after_s = 0.5          # a robot not seen keeps its last pose this long
+
+Other tables (``[link]``, ``[controller]``, ``[emulator]``) belong to
+``lab run`` and are kept as given.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any
+
+from pydantic import Field
+
+from swarmshaper.errors import InputError
+from swarmshaper.options import Finite, NonNegative, Positive, StrictModel, validate_options
+from swarmshaper.tomlfile import read_toml
+
+__all__ = ["LabConfig", "load_lab", "aruco_dictionary"]
+
+Point = Annotated[list[Finite], Field(min_length=2, max_length=2)]
+
+
+class CameraModel(StrictModel):
+    source: str | Annotated[int, Field(ge=0, le=64)]
+    fps: Positive = 30.0
+
+
+class MarkersModel(StrictModel):
+    dictionary: str = "DICT_4X4_50"
+    size_m: Positive = 0.08
+    robots: dict[str, Annotated[int, Field(ge=0, le=1_000_000)]] | None = None
+
+
+class CalibrationModel(StrictModel):
+    reference: dict[str, Point] | None = None
+    file: str | None = None
+    frames: Annotated[int, Field(ge=1, le=10_000)] = 10
+
+
+class TrackingModel(StrictModel):
+    lost_after_s: NonNegative = 0.5
+
+
+def aruco_dictionary(name: str, field: str = "markers.dictionary") -> Any:
+    """The OpenCV ArUco dictionary of that name (``DICT_4X4_50``, ...)."""
+    import cv2
+
+    code = getattr(cv2.aruco, name, None) if name.startswith("DICT_") else None
+    if not isinstance(code, int):
+        known = sorted(n for n in dir(cv2.aruco) if n.startswith("DICT_"))
+        raise InputError(field, f"unknown marker dictionary {name!r} (one of {', '.join(known)})")
+    return cv2.aruco.getPredefinedDictionary(code)
+
+
+def _marker_id(key: str, field: str) -> int:
+    if not key.isdigit() or len(key) > 7:
+        raise InputError(field, f"{key!r} is not a marker id (a whole number)")
+    return int(key)
+
+
+@dataclass(frozen=True)
+class LabConfig:
+    """A validated lab set-up (the tables ``lab poses`` reads).
+
+    Attributes
+    ----------
+    source
+        Folder, video file or device number.
+    fps
+        Frame rate (frame k is at ``k / fps`` s).
+    dictionary
+        The ArUco dictionary's name.
+    marker_size
+        Marker side (m).
+    robots
+        Marker id -> robot uid, or None (every non-reference marker).
+    reference
+        Marker id -> world position of its centre (m), or None.
+    calibration_file
+        A saved homography, or None.
+    calibration_frames
+        Frames searched for the reference markers.
+    lost_after
+        Seconds a robot keeps its last pose when unseen.
+    extra
+        The other tables, as given.
+    """
+
+    source: str | int
+    fps: float
+    dictionary: str
+    marker_size: float
+    robots: dict[int, int] | None
+    reference: dict[int, tuple[float, float]] | None
+    calibration_file: Path | None
+    calibration_frames: int
+    lost_after: float
+    base_dir: Path = Path(".")
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def source_path(self) -> str | int:
+        """The source with a relative path resolved against the file's folder."""
+        if isinstance(self.source, int):
+            return self.source
+        p = Path(self.source)
+        return str(p if p.is_absolute() else self.base_dir / p)
+
+
+def lab_from_dict(data: dict[str, Any], base_dir: Path = Path(".")) -> LabConfig:
+    """Validate the ``[camera]``, ``[markers]``, ``[calibration]`` and ``[tracking]``
+    tables (other tables are kept for ``lab run``)."""
+    if "camera" not in data:
+        raise InputError("camera", "required table is missing")
+    cam = validate_options(CameraModel, data["camera"], "camera")
+    mk = validate_options(MarkersModel, data.get("markers"), "markers")
+    cal = validate_options(CalibrationModel, data.get("calibration"), "calibration")
+    tr = validate_options(TrackingModel, data.get("tracking"), "tracking")
+    aruco_dictionary(mk.dictionary)
+    if (cal.reference is None) == (cal.file is None):
+        raise InputError("calibration", "give exactly one of 'reference' or 'file'")
+    reference = None
+    if cal.reference is not None:
+        reference = {
+            _marker_id(k, f"calibration.reference.{k}"): (float(v[0]), float(v[1]))
+            for k, v in cal.reference.items()
+        }
+        if len(reference) < 4:
+            raise InputError(
+                "calibration.reference", f"needs at least 4 markers, got {len(reference)}"
+            )
+    robots = None
+    if mk.robots is not None:
+        robots = {_marker_id(k, f"markers.robots.{k}"): int(v) for k, v in mk.robots.items()}
+        if reference is not None and set(robots) & set(reference):
+            both = sorted(set(robots) & set(reference))[0]
+            raise InputError(f"markers.robots.{both}", "is also a calibration reference marker")
+    known = {"camera", "markers", "calibration", "tracking"}
+    return LabConfig(
+        source=cam.source,
+        fps=float(cam.fps),
+        dictionary=mk.dictionary,
+        marker_size=float(mk.size_m),
+        robots=robots,
+        reference=reference,
+        calibration_file=None if cal.file is None else base_dir / cal.file,
+        calibration_frames=int(cal.frames),
+        lost_after=float(tr.lost_after_s),
+        base_dir=base_dir,
+        extra={k: v for k, v in data.items() if k not in known},
+    )
+
+
+def load_lab(path: str | Path) -> LabConfig:
+    """Read and validate a ``LAB.toml``; errors name the file."""
+    path = Path(path)
+    try:
+        return lab_from_dict(read_toml(path), path.parent)
+    except InputError as e:
+        raise (e.in_file(str(path)) if e.file is None else e) from None
