@@ -458,7 +458,8 @@ def reproduce_ch5(out_dir: Path, seeds: int, no_video: bool) -> None:
     default=Path("out/ch6"),
     show_default=True,
 )
-def reproduce_ch6(out_dir: Path) -> None:
+@click.option("--no-video", is_flag=True, help="Skip the short GIF of the following run.")
+def reproduce_ch6(out_dir: Path, no_video: bool) -> None:
     """Chapter 6: filtering, clusters, optimal path and path following (Figs 6.6-6.19)."""
     from swarmshaper.experiments.ch6 import reproduce
     from swarmshaper.outdir import check_out_dir
@@ -467,7 +468,7 @@ def reproduce_ch6(out_dir: Path) -> None:
         check_out_dir(out_dir)
     except InputError as e:
         _fail_input(e)
-    for p in reproduce(out_dir):
+    for p in reproduce(out_dir, video=not no_video):
         click.echo(f"wrote {p}")
 
 

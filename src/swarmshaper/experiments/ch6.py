@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmshaper.experiments._common import save_figure
+from swarmshaper.experiments._common import save_figure, save_video
 from swarmshaper.planning.api import plan
 from swarmshaper.planning.clusters import identify_clusters
 from swarmshaper.planning.discs import filter_discs, union_area
@@ -47,8 +47,9 @@ def _scene(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     )
 
 
-def reproduce(out_dir: str | Path) -> list[Path]:
-    """Run the Chapter 6 examples and write their figures and summary."""
+def reproduce(out_dir: str | Path, *, video: bool = True) -> list[Path]:
+    """Run the Chapter 6 examples and write their figures and summary (with
+    ``video``, also ``fig_6_16_6_18_following.gif``, the path-following run)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -141,6 +142,8 @@ def reproduce(out_dir: str | Path) -> list[Path]:
         f"max tracking error {np.max(fr.tracking_error):.3f} m"
     )
     written.append(save_figure(fig, out / "fig_6_16_6_18_following.png"))
+    if video and fr.recording is not None:
+        written.append(save_video(fr.recording, out / "fig_6_16_6_18_following.gif"))
     fig, ax = plt.subplots(figsize=(9, 4.5), constrained_layout=True)
     plot_wheel_speeds(fr, ax=ax)
     ax.set_title("Figure 6.19 analogue: wheel speeds")

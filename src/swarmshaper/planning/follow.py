@@ -49,7 +49,7 @@ when that is past the end).  The run stops when the robot is within
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -195,6 +195,8 @@ class FollowResult:
         Whether the goal was reached within the time limit.
     time_to_goal
         First time within ``goal_tolerance`` of the goal (s), NaN if never.
+    recording
+        The run as the engine recorded it (for ``swarmshaper animate``).
     """
 
     t: np.ndarray
@@ -204,6 +206,8 @@ class FollowResult:
     tracking_error: np.ndarray
     reached: bool
     time_to_goal: float
+    #: the engine's :class:`~swarmshaper.engine.recorder.Recording` of the run
+    recording: Any = None
 
 
 def wheel_law(
@@ -341,4 +345,5 @@ def _follow_on_engine(
         tracking_error=polyline_distance(poses_a[:, :2], poly),
         reached=reached,
         time_to_goal=float(t[-1]) if reached else float("nan"),
+        recording=rec,
     )
