@@ -2,5 +2,7 @@
 
 ``config``  ``LAB.toml`` (camera, markers, calibration, tracking);
 ``poses``   ArUco detection, the pixel -> world homography, pose tracking;
-``render``  the emulator's camera: frames with the markers drawn on them.
+``render``  the emulator's camera: frames with the markers drawn on them;
+``protocol`` the 28-byte wheel-command message and the robot side;
+``link``    the computer side over UDP, and emulated robot endpoints.
 """

@@ -1,0 +1,209 @@
+"""The computer side of the wheel-command link, and emulated robots, over UDP.
+
+:class:`CommandLink` sends each robot its wheel speeds
+(:mod:`swarmshaper.lab.protocol`), clipped to the configured limit and rate
+limited per robot, and reads the robots' acks to report loss and round-trip
+latency.  Robot ``i`` listens on ``port_base + i`` at ``address`` (loopback
+by default).  :class:`RobotEndpoint` is one emulated robot's socket running
+:class:`~swarmshaper.lab.protocol.RobotReceiver`: every received packet is
+validated; malformed ones are counted and ignored, never raised.
+"""
+
+from __future__ import annotations
+
+import socket
+import time as _time
+from collections.abc import Callable
+
+import numpy as np
+
+from swarmshaper.errors import InputError
+from swarmshaper.lab.protocol import Message, RobotReceiver, decode, encode
+
+__all__ = ["CommandLink", "RobotEndpoint", "LinkStats"]
+
+
+class LinkStats:
+    """Counts and latencies of a :class:`CommandLink`."""
+
+    def __init__(self) -> None:
+        self.sent = 0
+        self.rate_limited = 0
+        self.clipped = 0
+        self.acked = 0
+        self.malformed = 0
+        self.rtt: list[float] = []
+
+    @property
+    def loss(self) -> float:
+        """Share of sent messages never acked (0 when nothing was sent)."""
+        return 0.0 if self.sent == 0 else 1.0 - self.acked / self.sent
+
+    def summary(self) -> dict:
+        rtt = np.array(self.rtt) if self.rtt else np.array([np.nan])
+        return {
+            "sent": self.sent,
+            "acked": self.acked,
+            "loss": round(self.loss, 6),
+            "rate_limited": self.rate_limited,
+            "clipped": self.clipped,
+            "malformed": self.malformed,
+            "latency_median_ms": None if not self.rtt else round(1e3 * float(np.median(rtt)), 3),
+            "latency_max_ms": None if not self.rtt else round(1e3 * float(rtt.max()), 3),
+        }
+
+
+def _bind(address: str, port: int, field: str) -> socket.socket:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind((address, port))
+    except OSError as e:
+        s.close()
+        raise InputError(field, f"cannot bind {address}:{port} ({e.strerror or e})") from None
+    s.setblocking(False)
+    return s
+
+
+class CommandLink:
+    """Wheel commands to robots over UDP (the module docstring).
+
+    Parameters
+    ----------
+    address
+        The robots' address (default loopback).
+    port_base
+        Robot ``i`` listens on ``port_base + i``.
+    rate_hz
+        Largest command rate per robot; faster sends are dropped (counted).
+    max_speed
+        Wheel speeds are clipped to this (m/s).
+    clock
+        The time source (s), ``time.monotonic`` by default.
+    send_filter
+        For tests: called with each datagram and its destination; it returns
+        the list of (datagram, destination) actually sent (loss, duplication
+        and reordering on loopback).
+    """
+
+    def __init__(
+        self,
+        address: str = "127.0.0.1",
+        port_base: int = 47000,
+        rate_hz: float = 50.0,
+        max_speed: float = 1.0,
+        clock: Callable[[], float] = _time.monotonic,
+        send_filter: Callable[[bytes, tuple], list] | None = None,
+    ) -> None:
+        self.address = address
+        self.port_base = int(port_base)
+        self.min_interval = 1.0 / float(rate_hz)
+        self.max_speed = float(max_speed)
+        self.clock = clock
+        self.send_filter = send_filter
+        self.sock = _bind(address if address.startswith("127.") else "0.0.0.0", 0, "link.address")
+        self.stats = LinkStats()
+        self._seq: dict[int, int] = {}
+        self._last_sent: dict[int, float] = {}
+        self._pending: dict[tuple[int, int], float] = {}
+
+    def _send(self, robot: int, kind: str, left: float = 0.0, right: float = 0.0) -> bool:
+        now = self.clock()
+        seq = self._seq.get(robot, 0) + 1
+        self._seq[robot] = seq
+        data = encode(Message(kind, robot, seq, now, left, right))
+        dest = (self.address, self.port_base + robot)
+        out = [(data, dest)] if self.send_filter is None else self.send_filter(data, dest)
+        for d, to in out:
+            self.sock.sendto(d, to)
+        self.stats.sent += 1
+        self._pending[(robot, seq)] = now
+        return True
+
+    def send_wheels(self, robot: int, left: float, right: float) -> bool:
+        """Send one command (clipped; dropped when faster than ``rate_hz``)."""
+        now = self.clock()
+        last = self._last_sent.get(robot)
+        if last is not None and now - last < self.min_interval - 1e-12:
+            self.stats.rate_limited += 1
+            return False
+        self._last_sent[robot] = now
+        w = np.clip([left, right], -self.max_speed, self.max_speed)
+        if w[0] != left or w[1] != right:
+            self.stats.clipped += 1
+        return self._send(robot, "wheels", float(w[0]), float(w[1]))
+
+    def emergency_stop(self, robots: list[int], repeats: int = 3) -> None:
+        """Stop every robot (sent ``repeats`` times against loss; the robots latch it)."""
+        for _ in range(repeats):
+            for r in robots:
+                self._send(r, "stop")
+
+    def resume(self, robots: list[int]) -> None:
+        for r in robots:
+            self._send(r, "resume")
+
+    def poll(self) -> list[Message]:
+        """Read every ack waiting; malformed datagrams are counted and ignored."""
+        got = []
+        while True:
+            try:
+                data, _ = self.sock.recvfrom(64)
+            except BlockingIOError:
+                break
+            except OSError:
+                break
+            msg = decode(data)
+            if msg is None or msg.kind != "ack":
+                self.stats.malformed += 1
+                continue
+            t0 = self._pending.pop((msg.robot, msg.seq), None)
+            if t0 is None:
+                continue  # a duplicate ack
+            self.stats.acked += 1
+            self.stats.rtt.append(self.clock() - t0)
+            got.append(msg)
+        return got
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class RobotEndpoint:
+    """One emulated robot's UDP socket and protocol state.
+
+    Parameters
+    ----------
+    robot
+        Its id; it listens on ``port_base + robot``.
+    watchdog, max_speed
+        As :class:`~swarmshaper.lab.protocol.RobotReceiver`.
+    """
+
+    def __init__(
+        self,
+        robot: int,
+        address: str = "127.0.0.1",
+        port_base: int = 47000,
+        watchdog: float = 0.5,
+        max_speed: float = 1.0,
+        clock: Callable[[], float] = _time.monotonic,
+    ) -> None:
+        self.receiver = RobotReceiver(robot, watchdog, max_speed)
+        self.clock = clock
+        self.sock = _bind(address, port_base + robot, "link.port_base")
+
+    def poll(self) -> np.ndarray:
+        """Handle every waiting datagram (acking the accepted ones); the wheel
+        speeds to apply now (zero after the watchdog)."""
+        while True:
+            try:
+                data, sender = self.sock.recvfrom(64)
+            except (BlockingIOError, OSError):
+                break
+            ack = self.receiver.receive(data, self.clock())
+            if ack is not None:
+                self.sock.sendto(encode(ack), sender)
+        return self.receiver.tick(self.clock())
+
+    def close(self) -> None:
+        self.sock.close()
