@@ -4,5 +4,7 @@
 ``poses``   ArUco detection, the pixel -> world homography, pose tracking;
 ``render``  the emulator's camera: frames with the markers drawn on them;
 ``protocol`` the 28-byte wheel-command message and the robot side;
-``link``    the computer side over UDP, and emulated robot endpoints.
+``link``    the computer side over UDP, and emulated robot endpoints;
+``emulator`` emulated robots (two-wheeled model, latency, dead zone) and camera;
+``run``     ``lab run``: the lab as the engine's plant.
 """

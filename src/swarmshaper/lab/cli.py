@@ -59,3 +59,50 @@ def poses(frames_source: str, lab_file: Path, as_json: bool, save_calibration: P
             click.echo("\n".join(out))
     except InputError as e:
         _fail(e)
+
+
+@lab.command("run")
+@click.argument("lab_file", metavar="LAB", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--emulate", is_flag=True, help="Emulated robots and camera on loopback.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON summary when the run ends.")
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Write summary.json, recording.npz, trajectories.png and run.gif here.",
+)
+def run_cmd(lab_file: Path, emulate: bool, as_json: bool, out_dir: Path | None) -> None:
+    """Run the lab loop of LAB.toml: camera, poses, the controller, UDP wheel commands."""
+    from swarmshaper.lab.config import load_lab
+    from swarmshaper.lab.run import run_emulated
+    from swarmshaper.outdir import check_out_dir
+
+    try:
+        if out_dir is not None:
+            check_out_dir(out_dir)
+        cfg = load_lab(lab_file)
+        if not emulate:
+            raise InputError(
+                "--emulate",
+                "only the emulated lab is built so far (real cameras and robots: docs/lab.md)",
+            )
+        result = run_emulated(cfg)
+        m = result.metrics
+        if out_dir is not None:
+            result.save(out_dir, video=True)
+    except InputError as e:
+        _fail(e if e.file is not None or e.field.startswith("--") else e.in_file(str(lab_file)))
+    except KeyboardInterrupt:  # the emergency stop was sent on the way out
+        click.echo("interrupted: every robot was sent the emergency stop", err=True)
+        sys.exit(130)
+    if as_json:
+        click.echo(json.dumps(m))
+    else:
+        p, lk = m["poses"], m["link"]
+        click.echo(
+            f"{m['scenario']}: {'converged' if m['converged'] else 'NOT converged'} at "
+            f"{m['sim_time']} s; collisions {m['collisions']}; pose error rms "
+            f"{p['pose_error_rms_m']} m; link loss {lk['loss']}, "
+            f"latency {lk['latency_median_ms']} ms"
+        )

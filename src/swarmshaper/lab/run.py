@@ -1,0 +1,261 @@
+"""``lab run``: camera -> poses -> plant -> stepper -> brains -> safety -> UDP commands.
+
+The lab is a :class:`~swarmshaper.engine.plant.Plant` behind the engine's
+own stepper, so the controller is the scenario file's, unchanged: the same
+brains and safety stages run on measured poses as in simulation.  Each step
+:class:`LabPlant` sends every robot its wheel command over UDP
+(:class:`~swarmshaper.lab.link.CommandLink`), lets one control period pass,
+takes a camera frame, extracts the poses
+(:mod:`swarmshaper.lab.poses`) and writes them into the world the brains'
+sensors read.  A robot not seen keeps its last measured pose.
+
+With ``--emulate`` (:mod:`swarmshaper.lab.emulator`) the robots and the
+camera are emulated on this machine; the emulator's true poses score the
+measured ones.  The run ends with the stop rule of the controller's
+scenario, or its ``t_max``; every robot is then sent the emergency stop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import Field
+
+from swarmshaper.errors import InputError
+from swarmshaper.lab.config import LabConfig, aruco_dictionary
+from swarmshaper.lab.poses import PoseTracker, calibrate, detect_markers
+from swarmshaper.options import NonNegative, Positive, StrictModel, validate_options
+
+__all__ = ["LabPlant", "LinkModel", "EmulatorModel", "run_emulated"]
+
+
+class LinkModel(StrictModel):
+    address: str = "127.0.0.1"
+    port_base: Annotated[int, Field(ge=1024, le=65000)] = 47000
+    rate_hz: Positive = 50.0
+    watchdog_s: Positive = 0.5
+    max_speed: Positive | None = None
+
+
+class ControllerModel(StrictModel):
+    scenario: str
+
+
+class EmulatorModel(StrictModel):
+    width: Annotated[int, Field(ge=160, le=4096)] = 1280
+    height: Annotated[int, Field(ge=120, le=4096)] = 960
+    px_per_m: Positive = 560.0
+    noise: NonNegative = 2.0
+    blur: NonNegative = 0.8
+    k1: float = Field(0.0, ge=-0.5, le=0.5)
+    latency_s: NonNegative = 0.0
+    loss: float = Field(0.0, ge=0.0, lt=1.0)
+    dead_zone: NonNegative = 0.0
+    seed: Annotated[int, Field(ge=0)] = 0
+
+
+@dataclass
+class PoseErrors:
+    """Measured against true poses, over every robot and step."""
+
+    sq_sum: float = 0.0
+    count: int = 0
+    max_pos: float = 0.0
+    max_heading: float = 0.0
+    unseen: int = 0
+
+    def add(self, measured: np.ndarray, true: np.ndarray, seen: np.ndarray) -> None:
+        m = seen
+        if m.any():
+            d = np.hypot(*(measured[m, :2] - true[m, :2]).T)
+            h = np.abs((measured[m, 2] - true[m, 2] + np.pi) % (2 * np.pi) - np.pi)
+            self.sq_sum += float((d * d).sum())
+            self.count += int(m.sum())
+            self.max_pos = max(self.max_pos, float(d.max()))
+            self.max_heading = max(self.max_heading, float(h.max()))
+        self.unseen += int((~m).sum())
+
+    def summary(self) -> dict:
+        rms = float(np.sqrt(self.sq_sum / self.count)) if self.count else None
+        return {
+            "pose_error_rms_m": None if rms is None else round(rms, 6),
+            "pose_error_max_m": round(self.max_pos, 6),
+            "heading_error_max_deg": round(float(np.degrees(self.max_heading)), 4),
+            "robot_frames_unseen": self.unseen,
+        }
+
+
+class LabPlant:
+    """The lab as the engine's plant (module docstring).
+
+    Parameters
+    ----------
+    link
+        The command link; robot ``uid`` is link robot ``uid``.
+    camera
+        ``camera(dt) -> frame``: the frame once one control period has passed.
+    homography
+        Pixel -> world.
+    tracker
+        The pose tracker.
+    marker_of
+        Robot uid -> marker id.
+    dictionary
+        The ArUco dictionary.
+    truth
+        ``() -> (n, 3)`` true poses (emulation), to score the measured ones.
+    """
+
+    def __init__(
+        self, link, camera, homography, tracker, marker_of, dictionary, truth=None
+    ) -> None:
+        self.link = link
+        self.dictionary = dictionary
+        self.camera = camera
+        self.h = homography
+        self.tracker = tracker
+        self.marker_of = marker_of
+        self.truth = truth
+        self.t = 0.0
+        self.errors = PoseErrors()
+
+    def apply(self, world, command: np.ndarray, dt: float) -> None:
+        for r, uid in enumerate(world.uid.tolist()):
+            self.link.send_wheels(int(uid), float(command[r, 0]), float(command[r, 1]))
+        frame = self.camera(dt)
+        self.link.poll()
+        self.t += dt
+        poses = {
+            p.id: p
+            for p in self.tracker.update(detect_markers(frame, self.dictionary), self.h, self.t)
+        }
+        measured = world.state[:, :3].copy()
+        seen = np.zeros(world.n, dtype=bool)
+        for r, uid in enumerate(world.uid.tolist()):
+            p = poses.get(self.marker_of[int(uid)])
+            if p is None or p.lost:
+                continue
+            measured[r] = (p.x, p.y, p.heading)
+            seen[r] = p.seen
+        world.state[:, :3] = measured
+        # the wheels as commanded (the robots' acks carry what they apply)
+        world.state[:, 3:5] = np.clip(command, -self.link.max_speed, self.link.max_speed)
+        if self.truth is not None:
+            self.errors.add(measured, self.truth(), seen)
+
+
+def run_emulated(cfg: LabConfig, progress=None) -> Any:
+    """An emulated lab run of the ``[controller]`` scenario: a
+    :class:`~swarmshaper.runner.RunResult` (the ``simulate`` metrics plus
+    ``link``, ``poses``, ``emulated`` and ``final_true_positions``; the
+    recording holds the measured poses the controller used)."""
+    from swarmshaper.build import build_simulation
+    from swarmshaper.lab.emulator import EmulatedLab
+    from swarmshaper.lab.link import CommandLink
+    from swarmshaper.lab.render import FrameCamera
+    from swarmshaper.runner import result_of
+    from swarmshaper.scenario import load_scenario
+
+    link_o = validate_options(LinkModel, cfg.extra.get("link"), "link")
+    if "controller" not in cfg.extra:
+        raise InputError("controller", 'required table is missing (scenario = "file.toml")')
+    ctl = validate_options(ControllerModel, cfg.extra["controller"], "controller")
+    emu = validate_options(EmulatorModel, cfg.extra.get("emulator"), "emulator")
+    if cfg.reference is None:
+        raise InputError("calibration.reference", "the emulator draws reference markers: give them")
+    path = Path(ctl.scenario)
+    path = path if path.is_absolute() else cfg.base_dir / path
+    try:
+        sc = load_scenario(path)
+    except InputError as e:
+        raise InputError(f"controller.scenario ({path.name}): {e.field}", e.problem) from None
+    probe = build_simulation(sc)
+    if probe.dynamics.name != "two-wheeled":
+        raise InputError("controller.scenario", "the lab drives two-wheeled robots")
+    o = probe.dynamics.options
+    n = probe.world.n
+    if n > 39:
+        raise InputError(
+            "controller.scenario", f"{n} robots: DICT_4X4_50 has room for 39 robot markers"
+        )
+    marker_of = {int(u): int(u) + 1 for u in probe.world.uid}
+    if set(marker_of.values()) & set(cfg.reference):
+        raise InputError("calibration.reference", "reference ids must be above the robots' (1..n)")
+    dictionary = aruco_dictionary(cfg.dictionary)
+    camera = FrameCamera(
+        width=emu.width,
+        height=emu.height,
+        px_per_m=emu.px_per_m,
+        centre=_table_centre(cfg.reference),
+        k1=emu.k1,
+        blur=emu.blur,
+        noise=emu.noise,
+    )
+    rng = np.random.default_rng(emu.seed)
+    lab = EmulatedLab(
+        probe.world.state[:, :3],
+        [marker_of[int(u)] for u in probe.world.uid],
+        cfg.reference,
+        camera,
+        cfg.marker_size,
+        dictionary,
+        wheel_base=float(o.wheel_base),
+        max_wheel_speed=o.max_wheel_speed,
+        dead_zone=emu.dead_zone,
+        latency=emu.latency_s,
+        watchdog=link_o.watchdog_s,
+        port_base=link_o.port_base,
+        rng=rng,
+    )
+    loss_rng = np.random.default_rng(emu.seed + 1)
+
+    def lossy(data, dest):
+        return [] if emu.loss and loss_rng.random() < emu.loss else [(data, dest)]
+
+    link = None
+    try:
+        link = CommandLink(
+            link_o.address,
+            link_o.port_base,
+            link_o.rate_hz,
+            link_o.max_speed or (o.max_wheel_speed or 1e9),
+            clock=lambda: lab.t,
+            send_filter=lossy,
+        )
+        dets = detect_markers(lab.frame(), dictionary)
+        h = calibrate(dets, cfg.reference)
+        tracker = PoseTracker(cfg.lost_after, set(marker_of.values()), set(cfg.reference))
+
+        def step_and_frame(dt: float) -> np.ndarray:
+            lab.receive()
+            lab.advance(dt)
+            return lab.frame()
+
+        plant = LabPlant(
+            link, step_and_frame, h, tracker, marker_of, dictionary, truth=lambda: lab.poses
+        )
+        sim = build_simulation(sc, plant=plant)
+        sim.reset()
+        out = sim.run(progress)
+        result = result_of(sc, sim, out)
+        metrics = result.metrics
+        metrics["link"] = link.stats.summary()
+        metrics["poses"] = plant.errors.summary()
+        metrics["emulated"] = True
+        true_final = lab.poses
+        metrics["final_true_positions"] = np.round(true_final[:, :2], 6).tolist()
+        return result
+    finally:
+        if link is not None:
+            link.emergency_stop(list(marker_of))
+            link.close()
+        lab.close()
+
+
+def _table_centre(reference: dict[int, tuple[float, float]]) -> tuple[float, float]:
+    p = np.array(list(reference.values()), dtype=float)
+    c = (p.min(axis=0) + p.max(axis=0)) / 2.0
+    return float(c[0]), float(c[1])

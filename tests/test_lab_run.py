@@ -1,0 +1,117 @@
+"""``lab run --emulate``: the whole loop on loopback (camera, poses, controller, UDP)."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("cv2")
+
+from swarmshaper.errors import InputError  # noqa: E402
+from swarmshaper.lab.config import lab_from_dict  # noqa: E402
+from swarmshaper.lab.run import run_emulated  # noqa: E402
+from swarmshaper.tomlfile import read_toml  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+EX = ROOT / "examples"
+
+
+def _free_port_base(n: int) -> int:
+    for base in range(49100, 60000, 37):
+        socks = []
+        try:
+            for i in range(n):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", base + i))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    pytest.skip("no free UDP ports on loopback")
+
+
+def _config(controller: str, n: int, **emulator):
+    raw = read_toml(EX / "lab-emulated.toml")
+    raw["link"]["port_base"] = _free_port_base(n)
+    raw["controller"]["scenario"] = str(EX / controller)
+    raw["emulator"].update(emulator)
+    return lab_from_dict(raw, EX)
+
+
+def test_emulated_scenario_1_reaches_the_formation_with_no_collision():
+    m = run_emulated(_config("lab-scenario1.toml", 5)).metrics
+    assert m["converged"] and m["collisions"] == 0 and m["border_violations"] == 0
+    assert m["min_separation"] > 0
+    # the poses the controller saw, against the emulator's truth
+    assert m["poses"]["pose_error_rms_m"] < 0.002
+    assert m["poses"]["pose_error_max_m"] < 0.005
+    assert m["poses"]["robot_frames_unseen"] == 0
+    # 5 % of the command datagrams are lost on the way
+    assert 0.02 < m["link"]["loss"] < 0.1 and m["link"]["acked"] > 0
+    # the true followers end within their tolerance of the polygon around the leader
+    true = np.array(m["final_true_positions"])
+    d = np.hypot(*(true[1:] - true[0]).T)
+    assert np.all(np.abs(d - 0.35) < 0.05), d
+
+
+def test_emulated_path_following_reaches_its_goal():
+    m = run_emulated(_config("lab-follow.toml", 1, loss=0.0, latency_s=0.0)).metrics
+    assert m["reached"] is True
+    true = np.array(m["final_true_positions"])
+    assert np.hypot(*(true[0] - [0.5, 1.1])) < 0.05
+
+
+def test_a_controller_that_does_not_validate_is_refused(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        (EX / "lab-scenario1.toml").read_text().replace("corner_range = 0.35", "corner_range = -1")
+    )
+    raw = read_toml(EX / "lab-emulated.toml")
+    raw["controller"]["scenario"] = str(bad)
+    with pytest.raises(InputError) as e:
+        run_emulated(lab_from_dict(raw, EX))
+    assert e.value.field.startswith("controller.scenario (bad.toml): formation.corner_range")
+
+
+def _cli(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "swarmshaper.cli", *map(str, args)], capture_output=True, text=True
+    )
+
+
+def test_lab_run_cli_json_and_bad_input(tmp_path):
+    base = _free_port_base(5)
+    text = (EX / "lab-emulated.toml").read_text()
+    text = text.replace("port_base = 47000", f"port_base = {base}")
+    text = text.replace(
+        'scenario = "lab-scenario1.toml"', f'scenario = "{EX / "lab-scenario1.toml"}"'
+    )
+    lab = tmp_path / "lab.toml"
+    lab.write_text(text)
+    p = _cli("lab", "run", lab, "--emulate", "--json", "--out", tmp_path / "run")
+    assert p.returncode == 0, p.stderr
+    m = json.loads(p.stdout)
+    for f in ("summary.json", "recording.npz", "trajectories.png", "run.gif"):
+        assert (tmp_path / "run" / f).stat().st_size > 0
+    assert m["converged"] and m["collisions"] == 0 and "link" in m and "poses" in m
+    # without --emulate: refused in one line
+    p = _cli("lab", "run", lab)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and "--emulate" in p.stderr
+    # a port in use
+    hold = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    hold.bind(("127.0.0.1", base))
+    try:
+        p = _cli("lab", "run", lab, "--emulate", "--json")
+    finally:
+        hold.close()
+    assert p.returncode == 2 and p.stdout == ""
+    assert "cannot bind" in p.stderr and len(p.stderr.strip().splitlines()) == 1
