@@ -259,3 +259,16 @@ def test_lab_poses_bad_input_is_one_line_and_exit_2(tmp_path, setup, problem):
     assert p.stdout == ""
     err = p.stderr.strip().splitlines()
     assert len(err) == 1 and problem in err[0], err
+
+
+def test_marker_sheet_prints_every_marker_at_its_size(tmp_path):
+    lab = _lab(tmp_path, "frames")
+    out = tmp_path / "sheet.png"
+    p = _cli("lab", "markers", "--lab", lab, "--robots", "3", "--dpi", "200", "--out", out)
+    assert p.returncode == 0, p.stderr
+    dets = detect_markers(cv2.imread(str(out), cv2.IMREAD_GRAYSCALE), DICT)
+    assert [d.id for d in dets] == [1, 2, 3, 40, 41, 42, 43]
+    want = SIZE / 0.0254 * 200  # dots for the black square at 200 dpi
+    assert all(abs(d.size_px - want) < 2.0 for d in dets), [d.size_px for d in dets]
+    p = _cli("lab", "markers", "--lab", lab, "--out", tmp_path / "sheet.pdf")
+    assert p.returncode == 2 and "must end in .png" in p.stderr

@@ -106,3 +106,44 @@ def run_cmd(lab_file: Path, emulate: bool, as_json: bool, out_dir: Path | None) 
             f"{p['pose_error_rms_m']} m; link loss {lk['loss']}, "
             f"latency {lk['latency_median_ms']} ms"
         )
+
+
+@lab.command("markers")
+@click.option(
+    "--lab",
+    "lab_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="LAB.toml: its dictionary, marker size and calibration references.",
+)
+@click.option("--robots", type=click.IntRange(1, 1000), default=8, show_default=True)
+@click.option("--dpi", type=click.IntRange(72, 1200), default=300, show_default=True)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="The sheet (.png), to print at --dpi with no scaling.",
+)
+def markers_cmd(lab_file: Path, robots: int, dpi: int, out: Path) -> None:
+    """Write a printable sheet of the robots' markers (ids 1..N) and the references."""
+    from swarmshaper.lab.config import aruco_dictionary, load_lab
+    from swarmshaper.lab.render import marker_sheet
+
+    try:
+        if out.suffix.lower() != ".png":
+            raise InputError("--out", f"must end in .png, not {out.suffix or '(none)'}")
+        cfg = load_lab(lab_file)
+        d = aruco_dictionary(cfg.dictionary)
+        ids = list(range(1, robots + 1)) + sorted(cfg.reference or ())
+        if max(ids) >= int(d.bytesList.shape[0]):
+            raise InputError("--robots", f"{cfg.dictionary} has ids 0..{d.bytesList.shape[0] - 1}")
+        import cv2
+
+        page = marker_sheet(d, ids, cfg.marker_size, dpi)
+        tmp = out.with_name(f".{out.name}.tmp.png")
+        if not cv2.imwrite(str(tmp), page):
+            raise InputError("--out", f"cannot write {out.name}")
+        tmp.replace(out)
+    except InputError as e:
+        _fail(e)
+    click.echo(f"wrote {out}: {len(ids)} markers of {cfg.marker_size * 100:g} cm at {dpi} dpi")

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FrameCamera", "marker_corners", "render_frame"]
+__all__ = ["FrameCamera", "marker_corners", "marker_sheet", "render_frame"]
 
 #: pixels per marker cell in the printed image that is warped onto the frame
 _CELL_PX = 16
@@ -131,3 +131,37 @@ def render_frame(
     if camera.noise > 0:
         frame = frame + rng.normal(0.0, camera.noise, frame.shape).astype(np.float32)
     return np.clip(np.rint(frame), 0, 255).astype(np.uint8)
+
+
+def marker_sheet(
+    dictionary, ids: list[int], size_m: float, dpi: int = 300, columns: int = 4
+) -> np.ndarray:
+    """A printable grey page of markers ``ids`` at their true size ``size_m`` (m)
+    when printed at ``dpi``: each with its white quiet zone, its id written under
+    it, and cut marks."""
+    import cv2
+
+    px = int(round(size_m / 0.0254 * dpi))  # the black square, in printer dots
+    cell = px // (int(dictionary.markerSize) + 2)
+    quiet = max(cell, 1)
+    label_h = max(int(0.25 * px), 24)
+    tile_w, tile_h = px + 4 * quiet, px + 4 * quiet + label_h
+    rows = -(-len(ids) // columns)
+    page = np.full((rows * tile_h + 2 * quiet, columns * tile_w + 2 * quiet), 255, np.uint8)
+    for k, mid in enumerate(ids):
+        r, c = divmod(k, columns)
+        x0, y0 = quiet + c * tile_w + 2 * quiet, quiet + r * tile_h + 2 * quiet
+        page[y0 : y0 + px, x0 : x0 + px] = cv2.aruco.generateImageMarker(dictionary, int(mid), px)
+        cv2.rectangle(page, (x0 - quiet, y0 - quiet), (x0 + px + quiet, y0 + px + quiet), 200, 1)
+        scale = label_h / 40.0
+        cv2.putText(
+            page,
+            f"id {mid}  ({size_m * 100:g} cm)",
+            (x0, y0 + px + quiet + int(0.7 * label_h)),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            scale,
+            0,
+            max(1, int(scale * 2)),
+            cv2.LINE_AA,
+        )
+    return page
