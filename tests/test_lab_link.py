@@ -212,3 +212,26 @@ def test_a_port_in_use_is_a_clear_error():
             RobotEndpoint(0, port_base=base)
     finally:
         ep.close()
+
+
+def test_a_robot_at_its_own_address():
+    from swarmshaper.lab.run import LinkModel, robot_addresses
+
+    base = _free_port_base(2)
+    clock = Clock()
+    # robot 0 is reached at the port robot 1 would have: the map wins
+    link = CommandLink(port_base=base, clock=clock, addresses={0: ("127.0.0.1", base + 1)})
+    ep = RobotEndpoint(1, port_base=base, clock=clock)
+    ep.receiver.robot = 0  # the robot at that port is robot 0
+    try:
+        link.send_wheels(0, 0.2, 0.3)
+        _drain(link, [ep])
+        np.testing.assert_allclose(ep.poll(), [0.2, 0.3])
+    finally:
+        link.close()
+        ep.close()
+    got = robot_addresses(LinkModel(robots={"3": "10.0.0.7:5000"}))
+    assert got == {3: ("10.0.0.7", 5000)}
+    for bad in ({"x": "h:1"}, {"1": "nohost"}, {"1": "h:0"}, {"1": "h:99999"}):
+        with pytest.raises(InputError, match="link.robots"):
+            robot_addresses(LinkModel(robots=bad))

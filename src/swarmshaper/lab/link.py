@@ -83,6 +83,8 @@ class CommandLink:
         For tests: called with each datagram and its destination; it returns
         the list of (datagram, destination) actually sent (loss, duplication
         and reordering on loopback).
+    addresses
+        Robot -> ``(host, port)`` for robots not at ``address:port_base + id``.
     """
 
     def __init__(
@@ -93,9 +95,11 @@ class CommandLink:
         max_speed: float = 1.0,
         clock: Callable[[], float] = _time.monotonic,
         send_filter: Callable[[bytes, tuple], list] | None = None,
+        addresses: dict[int, tuple[str, int]] | None = None,
     ) -> None:
         self.address = address
         self.port_base = int(port_base)
+        self.addresses = dict(addresses or {})
         self.min_interval = 1.0 / float(rate_hz)
         self.max_speed = float(max_speed)
         self.clock = clock
@@ -111,7 +115,7 @@ class CommandLink:
         seq = self._seq.get(robot, 0) + 1
         self._seq[robot] = seq
         data = encode(Message(kind, robot, seq, now, left, right))
-        dest = (self.address, self.port_base + robot)
+        dest = self.addresses.get(robot, (self.address, self.port_base + robot))
         out = [(data, dest)] if self.send_filter is None else self.send_filter(data, dest)
         for d, to in out:
             self.sock.sendto(d, to)

@@ -29,15 +29,31 @@ from swarmshaper.lab.config import LabConfig, aruco_dictionary
 from swarmshaper.lab.poses import PoseTracker, calibrate, detect_markers
 from swarmshaper.options import NonNegative, Positive, StrictModel, validate_options
 
-__all__ = ["LabPlant", "LinkModel", "EmulatorModel", "run_emulated"]
+__all__ = ["EmulatorModel", "LabPlant", "LinkModel", "robot_addresses", "run_emulated"]
 
 
 class LinkModel(StrictModel):
     address: str = "127.0.0.1"
     port_base: Annotated[int, Field(ge=1024, le=65000)] = 47000
+    #: robot uid -> "host:port", for robots not at address:port_base + uid
+    robots: dict[str, str] | None = None
     rate_hz: Positive = 50.0
     watchdog_s: Positive = 0.5
     max_speed: Positive | None = None
+
+
+def robot_addresses(link: LinkModel) -> dict[int, tuple[str, int]]:
+    """``[link] robots = { 0 = "192.168.1.20:47000", ... }`` checked and parsed."""
+    out: dict[int, tuple[str, int]] = {}
+    for key, value in (link.robots or {}).items():
+        field = f"link.robots.{key}"
+        if not key.isdigit() or len(key) > 6:
+            raise InputError(field, f"{key!r} is not a robot uid (a whole number)")
+        host, sep, port = value.rpartition(":")
+        if not sep or not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+            raise InputError(field, f"{value!r} is not host:port")
+        out[int(key)] = (host, int(port))
+    return out
 
 
 class ControllerModel(StrictModel):
@@ -160,6 +176,7 @@ def run_emulated(cfg: LabConfig, progress=None) -> Any:
     from swarmshaper.scenario import load_scenario
 
     link_o = validate_options(LinkModel, cfg.extra.get("link"), "link")
+    addresses = robot_addresses(link_o)
     if "controller" not in cfg.extra:
         raise InputError("controller", 'required table is missing (scenario = "file.toml")')
     ctl = validate_options(ControllerModel, cfg.extra["controller"], "controller")
@@ -224,6 +241,7 @@ def run_emulated(cfg: LabConfig, progress=None) -> Any:
             link_o.max_speed or (o.max_wheel_speed or 1e9),
             clock=lambda: lab.t,
             send_filter=lossy,
+            addresses=addresses,
         )
         dets = detect_markers(lab.frame(), dictionary)
         h = calibrate(dets, cfg.reference)
