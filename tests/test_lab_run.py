@@ -115,3 +115,17 @@ def test_lab_run_cli_json_and_bad_input(tmp_path):
         hold.close()
     assert p.returncode == 2 and p.stdout == ""
     assert "cannot bind" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_markers_robots_map_the_markers_to_robots():
+    raw = read_toml(EX / "lab-emulated.toml")
+    raw["link"]["port_base"] = _free_port_base(5)
+    raw["controller"]["scenario"] = str(EX / "lab-scenario1.toml")
+    raw["markers"]["robots"] = {"7": 0, "8": 1, "9": 2, "10": 3}  # robot 4 has none
+    with pytest.raises(InputError, match="no marker for robot 4"):
+        run_emulated(lab_from_dict(raw, EX))
+    raw["markers"]["robots"]["11"] = 4
+    raw["controller"]["scenario"] = str(EX / "lab-follow.toml")
+    raw["markers"]["robots"] = {"12": 0}
+    raw["emulator"].update(loss=0.0, latency_s=0.0)
+    assert run_emulated(lab_from_dict(raw, EX)).metrics["reached"] is True

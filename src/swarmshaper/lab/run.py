@@ -198,7 +198,13 @@ def run_emulated(cfg: LabConfig, progress=None) -> Any:
         raise InputError(
             "controller.scenario", f"{n} robots: DICT_4X4_50 has room for 39 robot markers"
         )
-    marker_of = {int(u): int(u) + 1 for u in probe.world.uid}
+    if cfg.robots is None:  # robot uid u carries marker u + 1
+        marker_of = {int(u): int(u) + 1 for u in probe.world.uid}
+    else:  # [markers] robots: marker id -> robot uid
+        marker_of = {uid: mid for mid, uid in cfg.robots.items()}
+        missing = sorted(set(map(int, probe.world.uid)) - set(marker_of))
+        if missing:
+            raise InputError("markers.robots", f"no marker for robot {missing[0]}")
     if set(marker_of.values()) & set(cfg.reference):
         raise InputError("calibration.reference", "reference ids must be above the robots' (1..n)")
     dictionary = aruco_dictionary(cfg.dictionary)
