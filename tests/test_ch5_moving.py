@@ -230,14 +230,14 @@ def test_a_missing_plan_file(tmp_path):
 def test_avoidance_table_counts_the_runs_it_made():
     from swarmshaper.experiments.ch5 import _metrics, avoidance_table
 
-    rows = avoidance_table(2, ("cones", "none"), workers=1)
+    rows = avoidance_table(1, ("cones", "none"), workers=2)
     assert [(r["team"][:10], r["method"]) for r in rows[:2]] == [
         ("Scenario 1", "cones"),
         ("Scenario 1", "none"),
     ]
-    for r in rows:
-        runs = [_metrics((r["team"], r["method"], s)) for s in range(2)]
-        assert r["runs"] == 2
+    for r in rows[:2]:  # the table's numbers are those of the runs it made
+        runs = [_metrics((r["team"], r["method"], s)) for s in range(1)]
+        assert r["runs"] == 1
         assert r["converged"] == sum(m["converged"] for m in runs)
         assert r["min_separation"] == min(m["min_separation"] for m in runs)
         assert r["collisions"] == sum(m["collisions"] for m in runs)

@@ -375,18 +375,22 @@ def test_bad_plugin_tables(over, message):
     assert message in e.value.line()
 
 
+def _ch2_on_wheels(seed: int) -> tuple[bool, str]:
+    d = ch2_dict(
+        seed=seed,
+        dynamics={"model": "two-wheeled", "wheel_base": 1.0, "adapter": "near-identity"},
+    )
+    m = run(scenario_from_dict(d)).metrics
+    return bool(m["converged"]), m["dynamics"]["model"]
+
+
 def test_chapter_2_on_two_wheeled_robots():
     """ch2-conflict-plus through the near-identity adapter, 20 seeds (docs/design.md)."""
-    ok = 0
-    for seed in range(20):
-        d = ch2_dict(
-            seed=seed,
-            dynamics={"model": "two-wheeled", "wheel_base": 1.0, "adapter": "near-identity"},
-        )
-        m = run(scenario_from_dict(d)).metrics
-        ok += m["converged"]
-        assert m["dynamics"]["model"] == "two-wheeled"
-    assert ok >= 18  # measured: 19 of 20 within 0.1 m (docs/design.md)
+    from swarmshaper.experiments._common import run_parallel
+
+    runs = run_parallel(_ch2_on_wheels, list(range(20)), workers=2)
+    assert all(model == "two-wheeled" for _, model in runs)
+    assert sum(ok for ok, _ in runs) >= 18  # measured: 19 of 20 within 0.1 m (docs/design.md)
 
 
 def test_separation_stage_keeps_coincident_robots_apart():
