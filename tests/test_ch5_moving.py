@@ -258,3 +258,21 @@ def test_reproduce_ch5_writes_the_figures_and_tables(tmp_path):
     s = json.loads((tmp_path / "summary.json").read_text())
     assert all(m["collisions"] == 0 for m in s["scenarios"].values())
     assert (tmp_path / "fig_5_12_scenario2.png").stat().st_size > 10_000
+
+
+def test_the_escort_scene_reaches_animate_and_replay(tmp_path):
+    from swarmshaper.analysis.animate import animate, scene_of
+    from swarmshaper.analysis.replay import decode_data, encode_data
+
+    sc = _plan_run(tmp_path, SCENE.format(sx=-8.0, gx=8.0, ox=0.0, r=2.0))
+    raw = dict(sc.raw, stop=dict(sc.raw["stop"], t_max=3.0))
+    sc = scenario_from_dict(raw, base_dir=tmp_path)
+    rec = run(sc).recording
+    discs, paths = scene_of(rec)
+    np.testing.assert_allclose(discs, [[0.0, 0.0, 2.0]])
+    np.testing.assert_allclose(paths[0], sc.leader_motion.path, atol=1e-9)
+    d = decode_data(encode_data(rec))
+    np.testing.assert_allclose(d["obstacles"], discs, atol=1e-6)
+    np.testing.assert_allclose(d["paths"][0], paths[0], atol=1e-5)
+    info = animate(rec, tmp_path / "escort.gif", fps=5.0, speed=3.0)
+    assert info.n_frames == 5

@@ -176,6 +176,9 @@ def build_simulation(
         "seed": sc.seed,
         "sensing_range": float(sc.sensing.range),
     }
+    if sc.leader_motion is not None:  # the escort's scene, for animate and replay
+        meta["obstacles"] = np.round(sc.leader_motion.obstacles, 9).tolist()
+        meta["paths"] = [np.round(sc.leader_motion.path, 9).tolist()]
     meta.update(overrides.pop("meta", {}))
     headings = None
     if isinstance(sc.headings, str):  # "random": drawn with the start

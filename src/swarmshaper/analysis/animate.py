@@ -43,6 +43,7 @@ __all__ = [
     "default_speed",
     "load_recording",
     "sensing_range_of",
+    "scene_of",
     "targets_of",
 ]
 
@@ -272,6 +273,29 @@ def sensing_range_of(rec: Recording) -> float | None:
         if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v > 0:
             return float(v)
     return None
+
+
+def scene_of(rec: Recording) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The scene a recording's meta carries: obstacle discs ``(k, 3)`` ``[x, y, r]``
+    (``meta["obstacles"]``) and planned paths, each ``(m, 2)`` (``meta["paths"]``);
+    malformed entries are ignored."""
+    m = rec.meta
+    discs = np.zeros((0, 3))
+    try:
+        d = np.asarray(m.get("obstacles", []), dtype=float).reshape(-1, 3)
+        if np.all(np.isfinite(d)) and np.all(d[:, 2] > 0):
+            discs = d
+    except (TypeError, ValueError):
+        pass
+    paths = []
+    for p in m.get("paths", []) if isinstance(m.get("paths"), list) else []:
+        try:
+            a = np.asarray(p, dtype=float).reshape(-1, 2)
+        except (TypeError, ValueError):
+            continue
+        if a.shape[0] >= 2 and np.all(np.isfinite(a)):
+            paths.append(a)
+    return discs, paths
 
 
 def targets_of(rec: Recording) -> np.ndarray:
@@ -561,6 +585,7 @@ class _Scene:
         self.rgb = (255.0 * self.colors[:, :3]).astype(np.float32)
         self.stamps: dict = {}
         self.targets = targets_of(rec)
+        self.discs, self.paths = scene_of(rec)
         self.series = series_of(rec)
         self.labels = self.max_alive <= MAX_LABEL_TEAM and rec.n_uids <= 10 * MAX_LABEL_TEAM
 
@@ -591,6 +616,21 @@ class _Scene:
         m = rec.meta
         title = f"{m.get('scenario', '')}: {m.get('protocol', '')}, seed {m.get('seed', '')}"
         ax.set_title(display_text(title), fontsize=10)
+        if self.discs.shape[0]:  # obstacles and planned paths (from the meta)
+            from matplotlib.collections import PatchCollection
+            from matplotlib.patches import Circle
+
+            ax.add_collection(
+                PatchCollection(
+                    [Circle((x, y), r) for x, y, r in self.discs],
+                    facecolor="0.82",
+                    edgecolor="0.45",
+                    lw=0.8,
+                    zorder=0.5,
+                )
+            )
+        for path in self.paths:
+            ax.plot(path[:, 0], path[:, 1], "--", color="tab:red", lw=0.9, alpha=0.7, zorder=0.6)
         if self.targets.shape[0]:
             ax.plot(
                 self.targets[:, 0],
@@ -693,6 +733,9 @@ class _Scene:
         pts = [pos[np.isfinite(pos).all(axis=1)]]
         if self.targets.shape[0]:
             pts.append(self.targets)
+        pts += self.paths
+        for x, y, r in self.discs:
+            pts.append(np.array([[x - r, y - r], [x + r, y + r]]))
         allp = np.concatenate(pts) if pts else np.zeros((0, 2))
         if allp.shape[0] == 0:
             return np.array([-1.0, -1.0]), np.array([1.0, 1.0])

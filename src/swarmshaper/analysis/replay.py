@@ -200,11 +200,13 @@ def encode_data(
     from swarmshaper.analysis.animate import (
         MAX_LINK_TEAM,
         default_speed,
+        scene_of,
         sensing_range_of,
         series_of,
         targets_of,
     )
 
+    discs, paths = scene_of(rec)
     counts = np.diff(np.asarray(rec.sample_offsets, dtype=np.int64))
     keep = _keep_samples(counts, max(2, int(max_samples)), max(1, int(max_rows)))
     kc = counts[keep]
@@ -239,6 +241,8 @@ def encode_data(
         "palette": css,
         "color": _b64(color, "u1"),
         "targets": _b64(targets_of(rec), "<f4"),
+        "obstacles": _b64(discs, "<f4"),
+        "paths": [_b64(p, "<f4") for p in paths],
         "sensing_range": R if (R is not None and max_alive <= MAX_LINK_TEAM) else None,
         "sensing_range_known": R,
         "max_alive": max_alive,
@@ -278,7 +282,8 @@ def encode_data(
 def decode_data(data: dict[str, Any]) -> dict[str, Any]:
     """The arrays of a data block made by :func:`encode_data` (the Python mirror of the
     page's decoder): ``times``, ``offsets``, ``uid``, ``pos`` ``(S, 2)``, ``heading``
-    (radians, or None), ``claim`` (or None), ``role``, ``radius``, ``targets``."""
+    (radians, or None), ``claim`` (or None), ``role``, ``radius``, ``targets``,
+    ``obstacles`` ``(k, 3)`` and ``paths`` (a list of ``(m, 2)``)."""
     out: dict[str, Any] = {
         "times": _unb64(data["times"], "<f8"),
         "offsets": _unb64(data["offsets"], "<u4").astype(np.int64),
@@ -287,6 +292,8 @@ def decode_data(data: dict[str, Any]) -> dict[str, Any]:
         "role": _unb64(data["role"], "<i1"),
         "radius": _unb64(data["radius"], "<f4"),
         "targets": _unb64(data["targets"], "<f4").reshape(-1, 2),
+        "obstacles": _unb64(data.get("obstacles", ""), "<f4").reshape(-1, 3),
+        "paths": [_unb64(p, "<f4").reshape(-1, 2) for p in data.get("paths", [])],
         "heading": None,
         "claim": None,
     }

@@ -122,7 +122,7 @@ def reproduce(out_dir: str | Path, *, video: bool = True) -> list[Path]:
     # the robot's body (radius R) must clear the discs: plan with that clearance
     params = FollowParams()
     res_b = plan(start, goal, discs, robot_radius=params.radius)
-    fr = follow_path(res_b.path, params)
+    fr = follow_path(res_b.path, params, obstacles=discs)
     summary["following"] = {
         "robot_radius_clearance": params.radius,
         "path_length": res_b.length,

@@ -268,6 +268,7 @@ def follow_path(
     params: FollowParams | None = None,
     *,
     initial_heading: float | None = None,
+    obstacles: np.ndarray | None = None,
 ) -> FollowResult:
     """Run the robot (6.1) under the law (6.2) from the path's start to its goal.
 
@@ -280,6 +281,9 @@ def follow_path(
     initial_heading
         Initial heading angle (rad); by default the direction the path leaves
         the start.  The wheels start at rest.
+    obstacles
+        ``(k, 3)`` discs the path was planned among, kept in the recording's
+        meta with the path (for ``swarmshaper animate`` and ``replay``).
     """
     params = params or FollowParams()
     poly = path.polyline
@@ -297,11 +301,19 @@ def follow_path(
     if max_time is None:
         max_time = 20.0 + 5.0 * total / (0.5 * params.v_up)
     n_steps = int(np.ceil(max_time / params.tau))
-    return _follow_on_engine(poly, goal, params, float(initial_heading), n_steps)
+    scene = {"paths": [np.round(poly, 9).tolist()]}
+    if obstacles is not None:
+        scene["obstacles"] = np.round(np.asarray(obstacles, float).reshape(-1, 3), 9).tolist()
+    return _follow_on_engine(poly, goal, params, float(initial_heading), n_steps, scene)
 
 
 def _follow_on_engine(
-    poly: np.ndarray, goal: np.ndarray, params: FollowParams, heading: float, n_steps: int
+    poly: np.ndarray,
+    goal: np.ndarray,
+    params: FollowParams,
+    heading: float,
+    n_steps: int,
+    scene: dict | None = None,
 ) -> FollowResult:
     """One robot, one brain (:class:`~swarmshaper.planning.follower.PathFollower`),
     the engine's two-wheeled model (6.1) and the ``goal-reached`` stop."""
@@ -326,7 +338,7 @@ def _follow_on_engine(
         stop=StopParams(rule="goal-reached", t_max=n_steps * params.tau),
         dynamics=dyn,
         measures=[goal_m],
-        meta={"scenario": "path-following", "protocol": brain.name},
+        meta={"scenario": "path-following", "protocol": brain.name, **(scene or {})},
     )
     out = sim.run()
     rec = out.recording
