@@ -15,7 +15,7 @@ from swarmshaper.engine.world import World, role_code
 from swarmshaper.errors import InputError
 from swarmshaper.measures.leader_follower import LeaderFollowerMeasure, corner_errors
 from swarmshaper.protocols.ch5_desired import CornerFormation
-from swarmshaper.protocols.ch5_leaders import sample_polyline
+from swarmshaper.protocols.ch5_leaders import leader_polyline
 from swarmshaper.runner import run
 from swarmshaper.scenario import scenario_from_dict
 from swarmshaper.tomlfile import read_toml
@@ -39,8 +39,8 @@ def _moving(**leaders) -> dict:
     return raw
 
 
-def test_sample_polyline_spacing_and_ends():
-    p = sample_polyline(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 2.0]]), 0.3)
+def test_leader_polyline_spacing_and_ends():
+    p = leader_polyline(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 2.0]]), 0.3)
     np.testing.assert_allclose(p[0], [0, 0])
     np.testing.assert_allclose(p[-1], [1, 2])
     steps = np.hypot(*np.diff(p, axis=0).T)

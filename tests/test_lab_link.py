@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 import pytest
+from udp_ports import free_port_base
 
 from swarmshaper.errors import InputError
 from swarmshaper.lab.link import CommandLink, RobotEndpoint
@@ -87,20 +88,7 @@ def test_emergency_stop_latches_until_resume():
 
 
 def _free_port_base(n: int = 4) -> int:
-    for base in range(47100, 48900, 17):
-        socks = []
-        try:
-            for i in range(n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", base + i))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    pytest.skip("no free UDP ports on loopback")
+    return free_port_base(n, start=47100, step=17)
 
 
 def _drain(link, robots, rounds=20):

@@ -13,6 +13,8 @@ import pytest
 
 pytest.importorskip("cv2")
 
+from udp_ports import free_port_base
+
 from swarmshaper.errors import InputError  # noqa: E402
 from swarmshaper.lab.config import lab_from_dict  # noqa: E402
 from swarmshaper.lab.run import run_emulated  # noqa: E402
@@ -22,21 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 EX = ROOT / "examples"
 
 
-def _free_port_base(n: int) -> int:
-    for base in range(49100, 60000, 37):
-        socks = []
-        try:
-            for i in range(n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", base + i))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    pytest.skip("no free UDP ports on loopback")
+def _free_port_base(n: int = 4) -> int:
+    return free_port_base(n, start=49100, step=37)
 
 
 def _config(controller: str, n: int, **emulator):

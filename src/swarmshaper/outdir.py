@@ -1,6 +1,7 @@
 """Output directories (``--out``): checked before any work, written all or nothing.
 
-:func:`check_out_dir` finds an unusable ``--out`` (under a read-only or system
+:func:`check_out_file` does the same for a single output file (a video, a
+page); :func:`check_out_dir` finds an unusable ``--out`` (under a read-only or system
 folder, an existing regular file, a path under a file) before a run starts, and
 :func:`write_files` writes a run's files only once all of them are rendered, via
 a temporary directory next to the target, so that a failure leaves nothing
@@ -18,7 +19,7 @@ from pathlib import Path
 
 from swarmshaper.errors import InputError
 
-__all__ = ["check_out_dir", "write_files"]
+__all__ = ["check_out_dir", "check_out_file", "write_files"]
 
 _FIELD = "--out"
 
@@ -66,6 +67,22 @@ def check_out_dir(path: Path) -> None:
         raise
     except (OSError, ValueError) as e:  # ValueError: a NUL character in the path
         raise InputError(_FIELD, f"cannot write there: {_reason(e)}", file) from None
+
+
+def check_out_file(out: Path) -> None:
+    """Refuse an output file that cannot be written, before any work: a directory,
+    a missing directory, or one where no file can be created (field ``--out``)."""
+    if out.is_dir():
+        raise InputError("--out", "is a directory", str(out))
+    parent = Path(os.path.abspath(out)).parent
+    if not parent.is_dir():
+        raise InputError("--out", f"directory '{parent}' does not exist", str(out))
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".swarmshaper-probe-", dir=parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise InputError("--out", f"cannot write there: {e.strerror or e}", str(out)) from None
 
 
 def write_files(out_dir: str | Path, files: Mapping[str, bytes]) -> list[Path]:

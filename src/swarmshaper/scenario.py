@@ -933,7 +933,7 @@ def _leader_motion(
 ) -> Any:
     """``[leaders] waypoints | plan`` with ``speed``: the path of the leaders'
     centroid, checked to keep every leader's body inside the arena."""
-    from swarmshaper.protocols.ch5_leaders import LeaderMotion, sample_polyline
+    from swarmshaper.protocols.ch5_leaders import LeaderMotion, leader_polyline
 
     lm = m.leaders
     assert lm is not None
@@ -963,7 +963,7 @@ def _leader_motion(
                     f"({w[0]:g}, {w[1]:g}) takes a leader's body outside arena.bounds "
                     f"{list(arena or ())}",
                 ) from None
-        path = sample_polyline(np.vstack([centre, wp]), 0.05)
+        path = leader_polyline(np.vstack([centre, wp]), 0.05)
     else:
         path, obstacles = _planned_path(lm.plan, centre, base)
         hit = _outside_rows(path, spread, r, arena)

@@ -245,17 +245,9 @@ def check_options(
         raise InputError("--out", f"unknown video extension {shown} (use .gif or .mp4)", str(out))
     if fmt == ".gif" and fps > 100:
         raise InputError("--fps", f"a GIF shows at most 100 frames per second, not {fps:g}")
-    if out.is_dir():
-        raise InputError("--out", "is a directory", str(out))
-    parent = Path(os.path.abspath(out)).parent
-    if not parent.is_dir():
-        raise InputError("--out", f"directory '{parent}' does not exist", str(out))
-    try:
-        fd, probe = tempfile.mkstemp(prefix=".swarmshaper-probe-", dir=parent)
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as e:
-        raise InputError("--out", f"cannot write there: {e.strerror or e}", str(out)) from None
+    from swarmshaper.outdir import check_out_file
+
+    check_out_file(out)
     return out, fmt
 
 

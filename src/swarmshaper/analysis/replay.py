@@ -101,17 +101,9 @@ def check_out(out: str | Path) -> Path:
     if out.suffix.lower() not in FORMATS:
         shown = f"'{out.suffix}'" if out.suffix else "none"
         raise InputError("--out", f"unknown page extension {shown} (use .html or .htm)", str(out))
-    if out.is_dir():
-        raise InputError("--out", "is a directory", str(out))
-    parent = Path(os.path.abspath(out)).parent
-    if not parent.is_dir():
-        raise InputError("--out", f"directory '{parent}' does not exist", str(out))
-    try:
-        fd, probe = tempfile.mkstemp(prefix=".swarmshaper-probe-", dir=parent)
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as e:
-        raise InputError("--out", f"cannot write there: {e.strerror or e}", str(out)) from None
+    from swarmshaper.outdir import check_out_file
+
+    check_out_file(out)
     return out
 
 

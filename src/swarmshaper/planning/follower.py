@@ -25,7 +25,19 @@ from swarmshaper.engine.localview import ViewBatch
 from swarmshaper.engine.measure import Frame, Measure
 from swarmshaper.options import NoOptions
 
-__all__ = ["FollowMemory", "GoalMeasure", "PathFollower", "PolylinePath"]
+__all__ = ["FollowMemory", "GoalMeasure", "PathFollower", "PolylinePath", "sample_polyline"]
+
+
+def sample_polyline(waypoints: np.ndarray, spacing: float) -> np.ndarray:
+    """``(k, 2)`` the polyline through ``waypoints`` ``(w, 2)``, sampled every
+    ``spacing`` metres or less (each segment's end included)."""
+    waypoints = np.asarray(waypoints, dtype=float)
+    out = [waypoints[:1]]
+    for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
+        k = max(1, int(np.ceil(np.hypot(*(b - a)) / spacing)))
+        t = np.arange(1, k + 1)[:, None] / k
+        out.append(a + t * (b - a))
+    return np.vstack(out)
 
 
 class PolylinePath:

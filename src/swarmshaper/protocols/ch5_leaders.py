@@ -36,23 +36,18 @@ import numpy as np
 
 from swarmshaper.engine.brain import Brain, BrainContext, Workspace
 from swarmshaper.engine.localview import ViewBatch
-from swarmshaper.planning.follower import PolylinePath
+from swarmshaper.planning.follower import PolylinePath, sample_polyline
 
-__all__ = ["LeaderMotion", "LeaderMemory", "PathLeader", "sample_polyline"]
+__all__ = ["LeaderMotion", "LeaderMemory", "PathLeader", "leader_polyline"]
 
 
-def sample_polyline(waypoints: np.ndarray, spacing: float) -> np.ndarray:
+def leader_polyline(waypoints: np.ndarray, spacing: float) -> np.ndarray:
     """``(k, 2)`` the polyline through ``waypoints`` ``(w, 2)``, vertices at most
-    ``spacing`` metres apart (repeated waypoints are dropped)."""
+    ``spacing`` metres apart, repeated waypoints dropped (no zero-length segment
+    for pure pursuit)."""
     wp = np.asarray(waypoints, dtype=float)
     keep = np.concatenate([[True], np.hypot(*np.diff(wp, axis=0).T) > 0])
-    wp = wp[keep]
-    out = [wp[:1]]
-    for a, b in zip(wp[:-1], wp[1:], strict=True):
-        k = max(1, int(np.ceil(np.hypot(*(b - a)) / spacing)))
-        t = np.arange(1, k + 1)[:, None] / k
-        out.append(a + t * (b - a))
-    return np.vstack(out)
+    return sample_polyline(wp[keep], spacing)
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ from swarmshaper.engine.measure import Measure
 from swarmshaper.errors import InputError
 from swarmshaper.options import Finite, Positive
 from swarmshaper.planning.follow import FollowGains, FollowParams
-from swarmshaper.planning.follower import GoalMeasure, PathFollower, PolylinePath
+from swarmshaper.planning.follower import GoalMeasure, PathFollower, PolylinePath, sample_polyline
 from swarmshaper.protocols.base import PROTOCOLS
 
 __all__ = ["FollowOptions", "PathFollowerProtocol"]
@@ -36,16 +36,6 @@ class FollowOptions(FollowGains):
 
     waypoints: list[Point] = Field(min_length=2, max_length=100_000)
     spacing: Positive = 0.05
-
-
-def _sample(waypoints: np.ndarray, spacing: float) -> np.ndarray:
-    """The polyline through the waypoints, sampled every ``spacing`` metres or less."""
-    out = [waypoints[:1]]
-    for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
-        k = max(1, int(np.ceil(np.hypot(*(b - a)) / spacing)))
-        t = np.arange(1, k + 1)[:, None] / k
-        out.append(a + t * (b - a))
-    return np.vstack(out)
 
 
 @PROTOCOLS.register("ch6-path-follower")
@@ -63,7 +53,7 @@ class PathFollowerProtocol(PathFollower):
         gains = o.model_dump(include=set(FollowGains.model_fields))
         # radius is unused by the law: the dynamics plug-in holds the wheel base
         params = FollowParams(radius=1.0, tau=context.dt, **gains)
-        super().__init__(context, PolylinePath(_sample(wp, o.spacing), wp[-1]), params, o)
+        super().__init__(context, PolylinePath(sample_polyline(wp, o.spacing), wp[-1]), params, o)
 
     def extra_measures(self) -> list[Measure]:
         return [GoalMeasure(self.path.goal, self.options.goal_tolerance)]
