@@ -92,9 +92,10 @@ def test_lab_run_cli_json_and_bad_input(tmp_path):
     for f in ("summary.json", "recording.npz", "trajectories.png", "run.gif"):
         assert (tmp_path / "run" / f).stat().st_size > 0
     assert m["converged"] and m["collisions"] == 0 and "link" in m and "poses" in m
-    # without --emulate: refused in one line
-    p = _cli("lab", "run", lab)
-    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and "--emulate" in p.stderr
+    # without --emulate: the live loop, whose camera (device 0 here) cannot be opened
+    p = _cli("lab", "run", lab, "--out", tmp_path / "live")
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert "camera device 0 cannot be opened" in p.stderr and not (tmp_path / "live").exists()
     # a port in use
     hold = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     hold.bind(("127.0.0.1", base))

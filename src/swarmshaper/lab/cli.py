@@ -1,4 +1,4 @@
-"""``swarmshaper lab``: the lab bridge's commands (``lab poses``)."""
+"""``swarmshaper lab``: the lab bridge's commands (``poses``, ``run``, ``emulate``, ``markers``)."""
 
 from __future__ import annotations
 
@@ -73,7 +73,12 @@ def poses(frames_source: str, lab_file: Path, as_json: bool, save_calibration: P
     help="Write summary.json, recording.npz, trajectories.png and run.gif here.",
 )
 def run_cmd(lab_file: Path, emulate: bool, as_json: bool, out_dir: Path | None) -> None:
-    """Run the lab loop of LAB.toml: camera, poses, the controller, UDP wheel commands."""
+    """Run the lab loop of LAB.toml: camera, poses, the controller, UDP wheel commands.
+
+    Without --emulate: the camera of [camera] source and the robots of [link],
+    on the wall clock (docs/lab.md).  Ctrl-C sends every robot the emergency
+    stop, reports the run so far and exits 130.
+    """
     from swarmshaper.lab.config import load_lab
     from swarmshaper.lab.run import run_emulated
     from swarmshaper.outdir import check_out_dir
@@ -82,30 +87,111 @@ def run_cmd(lab_file: Path, emulate: bool, as_json: bool, out_dir: Path | None) 
         if out_dir is not None:
             check_out_dir(out_dir)
         cfg = load_lab(lab_file)
-        if not emulate:
-            raise InputError(
-                "--emulate",
-                "only the emulated lab is built so far (real cameras and robots: docs/lab.md)",
-            )
-        result = run_emulated(cfg)
+        if emulate:
+            result = run_emulated(cfg)
+        else:
+            from swarmshaper.lab.live import run_live
+
+            result = run_live(cfg)
         m = result.metrics
-        if out_dir is not None:
-            result.save(out_dir, video=True)
     except InputError as e:
         _fail(e if e.file is not None or e.field.startswith("--") else e.in_file(str(lab_file)))
     except KeyboardInterrupt:  # the emergency stop was sent on the way out
         click.echo("interrupted: every robot was sent the emergency stop", err=True)
         sys.exit(130)
+    try:
+        if out_dir is not None:
+            result.save(out_dir, video=True)
+    except InputError as e:
+        _fail(e)
     if as_json:
         click.echo(json.dumps(m))
     else:
-        p, lk = m["poses"], m["link"]
+        lk = m["link"]
+        what = (
+            f"pose error rms {m['poses']['pose_error_rms_m']} m"
+            if emulate
+            else f"ended by {m['end_reason']} after {m['wall_time_s']} s, overruns {m['overruns']}"
+        )
         click.echo(
             f"{m['scenario']}: {'converged' if m['converged'] else 'NOT converged'} at "
-            f"{m['sim_time']} s; collisions {m['collisions']}; pose error rms "
-            f"{p['pose_error_rms_m']} m; link loss {lk['loss']}, "
-            f"latency {lk['latency_median_ms']} ms"
+            f"{m['sim_time']} s; collisions {m['collisions']}; {what}; link loss "
+            f"{lk['loss']}, latency {lk['latency_median_ms']} ms"
         )
+    if not emulate and m["end_reason"] == "interrupted":
+        click.echo("interrupted: every robot was sent the emergency stop", err=True)
+        sys.exit(130)
+
+
+@lab.command("emulate")
+@click.argument("lab_file", metavar="LAB", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--port",
+    type=click.IntRange(1, 65535),
+    default=None,
+    help="The stream's HTTP port [default: the port of [camera] source's URL, else 8090].",
+)
+@click.option("--host", default="127.0.0.1", show_default=True, help="Where to serve the stream.")
+@click.option(
+    "--duration",
+    type=click.FloatRange(min=0.0, min_open=True),
+    default=None,
+    help="Stop after this many seconds [default: at Ctrl-C].",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON summary when it stops.")
+def emulate_cmd(
+    lab_file: Path, port: int | None, host: str, duration: float | None, as_json: bool
+) -> None:
+    """Serve an emulated lab in real time: UDP robots and an MJPEG camera stream.
+
+    Rehearse the live loop with no hardware: run `swarmshaper lab run LAB.toml`
+    (without --emulate) with [camera] source the printed stream URL.
+    Stops at --duration or Ctrl-C (exit 0).
+    """
+    import time
+
+    from swarmshaper.lab.config import load_lab
+    from swarmshaper.lab.rehearsal import Rehearsal
+
+    try:
+        cfg = load_lab(lab_file)
+        if port is None:
+            port = _url_port(cfg.source) or 8090
+        rh = Rehearsal(cfg, host=host, port=port)
+    except InputError as e:
+        _fail(e if e.file is not None or e.field.startswith("--") else e.in_file(str(lab_file)))
+    n = len(rh.lab.endpoints)
+    try:
+        rh.start()
+        click.echo(
+            f"serving {rh.url} ({cfg.fps:g} fps); {n} robots on UDP "
+            f"127.0.0.1:{rh.lab.endpoints[0].sock.getsockname()[1]}..; Ctrl-C stops",
+            err=True,
+        )
+        end = None if duration is None else time.monotonic() + duration
+        while end is None or time.monotonic() < end:
+            time.sleep(0.05 if end is None else max(0.0, min(0.05, end - time.monotonic())))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        summary = rh.summary()
+        rh.stop()
+    if as_json:
+        click.echo(json.dumps(summary))
+    else:
+        click.echo(f"stopped after {summary['time_s']} s: {summary['frames']} frames")
+
+
+def _url_port(source) -> int | None:
+    """The port of an ``http://host:port/...`` camera source, if it is one."""
+    from urllib.parse import urlsplit
+
+    if not isinstance(source, str) or "://" not in source:
+        return None
+    try:
+        return urlsplit(source).port
+    except ValueError:
+        return None
 
 
 @lab.command("markers")

@@ -3,8 +3,10 @@
 ``swarmshaper lab poses`` needs only these three tables::
 
     [camera]
-    source = "frames/"          # a folder of images, a video file, or a device number
+    source = "frames/"          # a folder of images, a video file, a device number,
+                                # or a stream URL ("http://127.0.0.1:8090/stream.mjpg")
     fps = 30.0                  # frame times are k / fps
+    startup_s = 5.0             # lab run: how long to wait until every robot is seen
 
     [markers]
     dictionary = "DICT_4X4_50"  # any cv2.aruco predefined dictionary
@@ -36,7 +38,7 @@ from swarmshaper.errors import InputError
 from swarmshaper.options import Finite, NonNegative, Positive, StrictModel, validate_options
 from swarmshaper.tomlfile import read_toml
 
-__all__ = ["LabConfig", "load_lab", "aruco_dictionary"]
+__all__ = ["LabConfig", "load_lab", "aruco_dictionary", "is_url"]
 
 Point = Annotated[list[Finite], Field(min_length=2, max_length=2)]
 
@@ -44,6 +46,7 @@ Point = Annotated[list[Finite], Field(min_length=2, max_length=2)]
 class CameraModel(StrictModel):
     source: str | Annotated[int, Field(ge=0, le=64)]
     fps: Positive = 30.0
+    startup_s: Annotated[float, Field(gt=0.0, le=600.0)] = 5.0
 
 
 class MarkersModel(StrictModel):
@@ -73,6 +76,11 @@ def aruco_dictionary(name: str, field: str = "markers.dictionary") -> Any:
     return cv2.aruco.getPredefinedDictionary(code)
 
 
+def is_url(source: str | int) -> bool:
+    """Whether a camera source is a stream URL (``scheme://...``), opened by FFmpeg."""
+    return isinstance(source, str) and "://" in source
+
+
 def _marker_id(key: str, field: str) -> int:
     if not key.isdigit() or len(key) > 7:
         raise InputError(field, f"{key!r} is not a marker id (a whole number)")
@@ -86,7 +94,7 @@ class LabConfig:
     Attributes
     ----------
     source
-        Folder, video file or device number.
+        Folder, video file, device number or stream URL.
     fps
         Frame rate (frame k is at ``k / fps`` s).
     dictionary
@@ -103,6 +111,8 @@ class LabConfig:
         Frames searched for the reference markers.
     lost_after
         Seconds a robot keeps its last pose when unseen.
+    startup_s
+        ``lab run``: seconds to wait until every robot's marker has been seen.
     extra
         The other tables, as given.
     """
@@ -118,10 +128,12 @@ class LabConfig:
     lost_after: float
     base_dir: Path = Path(".")
     extra: dict[str, Any] = field(default_factory=dict)
+    startup_s: float = 5.0
 
     def source_path(self) -> str | int:
-        """The source with a relative path resolved against the file's folder."""
-        if isinstance(self.source, int):
+        """The source with a relative path resolved against the file's folder
+        (a device number or a stream URL as given)."""
+        if isinstance(self.source, int) or is_url(self.source):
             return self.source
         p = Path(self.source)
         return str(p if p.is_absolute() else self.base_dir / p)
@@ -168,6 +180,7 @@ def lab_from_dict(data: dict[str, Any], base_dir: Path = Path(".")) -> LabConfig
         lost_after=float(tr.lost_after_s),
         base_dir=base_dir,
         extra={k: v for k, v in data.items() if k not in known},
+        startup_s=float(cam.startup_s),
     )
 
 

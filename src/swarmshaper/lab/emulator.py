@@ -51,6 +51,9 @@ class EmulatedLab:
         The robots' watchdog (s).
     rng
         Camera noise.
+    drop
+        ``() -> bool``: whether a robot loses the datagram it is reading
+        (the link's loss, on the robots' side; None: no loss).
     """
 
     def __init__(
@@ -69,6 +72,7 @@ class EmulatedLab:
         watchdog: float,
         port_base: int,
         rng: np.random.Generator,
+        drop=None,
     ) -> None:
         self.t = 0.0
         self.dyn = TwoWheeled(
@@ -97,6 +101,7 @@ class EmulatedLab:
                         watchdog=watchdog,
                         max_speed=speed,
                         clock=self._clock,
+                        drop=drop,
                     )
                 )
         except Exception:
@@ -109,14 +114,21 @@ class EmulatedLab:
         """``(n, 3)`` true poses."""
         return self.state[:, :3].copy()
 
-    def frame(self) -> np.ndarray:
-        """The camera's view now."""
+    def markers(self, state: np.ndarray | None = None) -> list[tuple[int, float, float, float]]:
+        """``(id, x, y, heading)`` of the references and of the robots (now, or in ``state``)."""
+        state = self.state if state is None else state
         markers = [(i, x, y, 0.0) for i, (x, y) in self.reference.items()]
         markers += [
             (m, float(s[0]), float(s[1]), float(s[2]))
-            for m, s in zip(self.marker_ids, self.state, strict=True)
+            for m, s in zip(self.marker_ids, state, strict=True)
         ]
-        return render_frame(self.camera, markers, self.marker_size, self.dictionary, self.rng)
+        return markers
+
+    def frame(self) -> np.ndarray:
+        """The camera's view now."""
+        return render_frame(
+            self.camera, self.markers(), self.marker_size, self.dictionary, self.rng
+        )
 
     def receive(self) -> None:
         """Every robot reads its socket (acks what it accepts) and queues its wheels."""

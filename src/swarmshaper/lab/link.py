@@ -136,11 +136,15 @@ class CommandLink:
             self.stats.clipped += 1
         return self._send(robot, "wheels", float(w[0]), float(w[1]))
 
-    def emergency_stop(self, robots: list[int], repeats: int = 3) -> None:
-        """Stop every robot (sent ``repeats`` times against loss; the robots latch it)."""
+    def emergency_stop(self, robots: list[int], repeats: int = 3) -> dict[int, set[int]]:
+        """Stop every robot (sent ``repeats`` times against loss; the robots latch it).
+        Returns each robot's sequence numbers of the stop messages."""
+        seqs: dict[int, set[int]] = {r: set() for r in robots}
         for _ in range(repeats):
             for r in robots:
                 self._send(r, "stop")
+                seqs[r].add(self._seq[r])
+        return seqs
 
     def resume(self, robots: list[int]) -> None:
         for r in robots:
@@ -181,6 +185,9 @@ class RobotEndpoint:
         Its id; it listens on ``port_base + robot``.
     watchdog, max_speed
         As :class:`~swarmshaper.lab.protocol.RobotReceiver`.
+    drop
+        ``() -> bool`` called for every datagram read: True loses it (an
+        emulated lossy link; None: nothing is lost).
     """
 
     def __init__(
@@ -191,9 +198,11 @@ class RobotEndpoint:
         watchdog: float = 0.5,
         max_speed: float = 1.0,
         clock: Callable[[], float] = _time.monotonic,
+        drop: Callable[[], bool] | None = None,
     ) -> None:
         self.receiver = RobotReceiver(robot, watchdog, max_speed)
         self.clock = clock
+        self.drop = drop
         self.sock = _bind(address, port_base + robot, "link.port_base")
 
     def poll(self) -> np.ndarray:
@@ -204,6 +213,8 @@ class RobotEndpoint:
                 data, sender = self.sock.recvfrom(64)
             except (BlockingIOError, OSError):
                 break
+            if self.drop is not None and self.drop():
+                continue
             ack = self.receiver.receive(data, self.clock())
             if ack is not None:
                 self.sock.sendto(encode(ack), sender)

@@ -29,7 +29,16 @@ from swarmshaper.lab.config import LabConfig, aruco_dictionary
 from swarmshaper.lab.poses import PoseTracker, calibrate, detect_markers
 from swarmshaper.options import NonNegative, Positive, StrictModel, validate_options
 
-__all__ = ["EmulatorModel", "LabPlant", "LinkModel", "robot_addresses", "run_emulated"]
+__all__ = [
+    "EmulatorModel",
+    "LabPlant",
+    "LabSetup",
+    "LinkModel",
+    "emulated_lab",
+    "lab_setup",
+    "robot_addresses",
+    "run_emulated",
+]
 
 
 class LinkModel(StrictModel):
@@ -112,7 +121,8 @@ class LabPlant:
     link
         The command link; robot ``uid`` is link robot ``uid``.
     camera
-        ``camera(dt) -> frame``: the frame once one control period has passed.
+        ``camera(dt) -> frame``: the frame once one control period has passed
+        (None: no new frame; every robot keeps its last pose, unseen).
     homography
         Pixel -> world.
     tracker
@@ -123,10 +133,13 @@ class LabPlant:
         The ArUco dictionary.
     truth
         ``() -> (n, 3)`` true poses (emulation), to score the measured ones.
+    clock
+        ``() -> t`` the poses' time stamps (s); None: ``dt`` per step from 0
+        (the emulator's time).
     """
 
     def __init__(
-        self, link, camera, homography, tracker, marker_of, dictionary, truth=None
+        self, link, camera, homography, tracker, marker_of, dictionary, truth=None, clock=None
     ) -> None:
         self.link = link
         self.dictionary = dictionary
@@ -135,19 +148,20 @@ class LabPlant:
         self.tracker = tracker
         self.marker_of = marker_of
         self.truth = truth
-        self.t = 0.0
+        self.clock = clock
+        self.t = 0.0 if clock is None else clock()
         self.errors = PoseErrors()
+        #: robot-steps in which a robot was not seen
+        self.unseen = 0
 
     def apply(self, world, command: np.ndarray, dt: float) -> None:
         for r, uid in enumerate(world.uid.tolist()):
             self.link.send_wheels(int(uid), float(command[r, 0]), float(command[r, 1]))
         frame = self.camera(dt)
         self.link.poll()
-        self.t += dt
-        poses = {
-            p.id: p
-            for p in self.tracker.update(detect_markers(frame, self.dictionary), self.h, self.t)
-        }
+        self.t = self.t + dt if self.clock is None else self.clock()
+        dets = [] if frame is None else detect_markers(frame, self.dictionary)
+        poses = {p.id: p for p in self.tracker.update(dets, self.h, self.t)}
         measured = world.state[:, :3].copy()
         seen = np.zeros(world.n, dtype=bool)
         for r, uid in enumerate(world.uid.tolist()):
@@ -156,6 +170,7 @@ class LabPlant:
                 continue
             measured[r] = (p.x, p.y, p.heading)
             seen[r] = p.seen
+        self.unseen += int((~seen).sum())
         world.state[:, :3] = measured
         # the wheels as commanded (the robots' acks carry what they apply)
         world.state[:, 3:5] = np.clip(command, -self.link.max_speed, self.link.max_speed)
@@ -163,16 +178,60 @@ class LabPlant:
             self.errors.add(measured, self.truth(), seen)
 
 
-def run_emulated(cfg: LabConfig, progress=None) -> Any:
-    """An emulated lab run of the ``[controller]`` scenario: a
-    :class:`~swarmshaper.runner.RunResult` (the ``simulate`` metrics plus
-    ``link``, ``poses``, ``emulated`` and ``final_true_positions``; the
-    recording holds the measured poses the controller used)."""
+@dataclass
+class LabSetup:
+    """What every lab run needs from ``LAB.toml`` and its controller, checked.
+
+    Attributes
+    ----------
+    link
+        The ``[link]`` options; ``addresses`` its robots' own host:port.
+    scenario
+        The controller's scenario; ``probe`` a simulation built from it (its
+        robots, dynamics and start poses).
+    marker_of
+        Robot uid -> marker id.
+    dictionary
+        The ArUco dictionary.
+    """
+
+    link: LinkModel
+    addresses: dict[int, tuple[str, int]]
+    scenario: Any
+    probe: Any
+    marker_of: dict[int, int]
+    dictionary: Any
+
+    @property
+    def dynamics(self) -> Any:
+        """The two-wheeled model's options (wheel base, speed limit)."""
+        return self.probe.dynamics.options
+
+    @property
+    def max_speed(self) -> float:
+        """The link's clip limit: ``[link] max_speed``, else the model's wheel limit."""
+        return self.link.max_speed or (self.dynamics.max_wheel_speed or 1e9)
+
+    def command_link(self, clock, send_filter=None):
+        """The :class:`~swarmshaper.lab.link.CommandLink` to the robots."""
+        from swarmshaper.lab.link import CommandLink
+
+        o = self.link
+        return CommandLink(
+            o.address,
+            o.port_base,
+            o.rate_hz,
+            self.max_speed,
+            clock=clock,
+            send_filter=send_filter,
+            addresses=self.addresses,
+        )
+
+
+def lab_setup(cfg: LabConfig) -> LabSetup:
+    """Check the ``[link]`` and ``[controller]`` tables, load the controller's
+    scenario (two-wheeled robots) and map its robots to their markers."""
     from swarmshaper.build import build_simulation
-    from swarmshaper.lab.emulator import EmulatedLab
-    from swarmshaper.lab.link import CommandLink
-    from swarmshaper.lab.render import FrameCamera
-    from swarmshaper.runner import result_of
     from swarmshaper.scenario import load_scenario
 
     link_o = validate_options(LinkModel, cfg.extra.get("link"), "link")
@@ -180,9 +239,6 @@ def run_emulated(cfg: LabConfig, progress=None) -> Any:
     if "controller" not in cfg.extra:
         raise InputError("controller", 'required table is missing (scenario = "file.toml")')
     ctl = validate_options(ControllerModel, cfg.extra["controller"], "controller")
-    emu = validate_options(EmulatorModel, cfg.extra.get("emulator"), "emulator")
-    if cfg.reference is None:
-        raise InputError("calibration.reference", "the emulator draws reference markers: give them")
     path = Path(ctl.scenario)
     path = path if path.is_absolute() else cfg.base_dir / path
     try:
@@ -192,7 +248,6 @@ def run_emulated(cfg: LabConfig, progress=None) -> Any:
     probe = build_simulation(sc)
     if probe.dynamics.name != "two-wheeled":
         raise InputError("controller.scenario", "the lab drives two-wheeled robots")
-    o = probe.dynamics.options
     n = probe.world.n
     if n > 39:
         raise InputError(
@@ -205,9 +260,21 @@ def run_emulated(cfg: LabConfig, progress=None) -> Any:
         missing = sorted(set(map(int, probe.world.uid)) - set(marker_of))
         if missing:
             raise InputError("markers.robots", f"no marker for robot {missing[0]}")
-    if set(marker_of.values()) & set(cfg.reference):
+    if cfg.reference is not None and set(marker_of.values()) & set(cfg.reference):
         raise InputError("calibration.reference", "reference ids must be above the robots' (1..n)")
     dictionary = aruco_dictionary(cfg.dictionary)
+    return LabSetup(link_o, addresses, sc, probe, marker_of, dictionary)
+
+
+def emulated_lab(cfg: LabConfig, setup: LabSetup, drop=None):
+    """The :class:`~swarmshaper.lab.emulator.EmulatedLab` of ``[emulator]``: the
+    controller's robots at its start poses, on their UDP ports, and the camera."""
+    from swarmshaper.lab.emulator import EmulatedLab
+    from swarmshaper.lab.render import FrameCamera
+
+    emu = validate_options(EmulatorModel, cfg.extra.get("emulator"), "emulator")
+    if cfg.reference is None:
+        raise InputError("calibration.reference", "the emulator draws reference markers: give them")
     camera = FrameCamera(
         width=emu.width,
         height=emu.height,
@@ -217,22 +284,38 @@ def run_emulated(cfg: LabConfig, progress=None) -> Any:
         blur=emu.blur,
         noise=emu.noise,
     )
-    rng = np.random.default_rng(emu.seed)
+    probe = setup.probe
+    o = setup.dynamics
     lab = EmulatedLab(
         probe.world.state[:, :3],
-        [marker_of[int(u)] for u in probe.world.uid],
+        [setup.marker_of[int(u)] for u in probe.world.uid],
         cfg.reference,
         camera,
         cfg.marker_size,
-        dictionary,
+        setup.dictionary,
         wheel_base=float(o.wheel_base),
         max_wheel_speed=o.max_wheel_speed,
         dead_zone=emu.dead_zone,
         latency=emu.latency_s,
-        watchdog=link_o.watchdog_s,
-        port_base=link_o.port_base,
-        rng=rng,
+        watchdog=setup.link.watchdog_s,
+        port_base=setup.link.port_base,
+        rng=np.random.default_rng(emu.seed),
+        drop=drop,
     )
+    return lab, emu
+
+
+def run_emulated(cfg: LabConfig, progress=None) -> Any:
+    """An emulated lab run of the ``[controller]`` scenario: a
+    :class:`~swarmshaper.runner.RunResult` (the ``simulate`` metrics plus
+    ``link``, ``poses``, ``emulated`` and ``final_true_positions``; the
+    recording holds the measured poses the controller used)."""
+    from swarmshaper.build import build_simulation
+    from swarmshaper.runner import result_of
+
+    setup = lab_setup(cfg)
+    sc, marker_of, dictionary = setup.scenario, setup.marker_of, setup.dictionary
+    lab, emu = emulated_lab(cfg, setup)
     loss_rng = np.random.default_rng(emu.seed + 1)
 
     def lossy(data, dest):
@@ -240,15 +323,7 @@ def run_emulated(cfg: LabConfig, progress=None) -> Any:
 
     link = None
     try:
-        link = CommandLink(
-            link_o.address,
-            link_o.port_base,
-            link_o.rate_hz,
-            link_o.max_speed or (o.max_wheel_speed or 1e9),
-            clock=lambda: lab.t,
-            send_filter=lossy,
-            addresses=addresses,
-        )
+        link = setup.command_link(lambda: lab.t, lossy)
         dets = detect_markers(lab.frame(), dictionary)
         h = calibrate(dets, cfg.reference)
         tracker = PoseTracker(cfg.lost_after, set(marker_of.values()), set(cfg.reference))
