@@ -57,6 +57,10 @@ class LocalView:
         ``(L, 2)`` displacements to the leaders (``leaders`` sensor), or ``(0, 2)``.
     borders
         ``(B, 2)`` displacements to the walls within range (``borders`` sensor).
+    motion
+        ``(k, 2)`` how each displacement changed since the previous sample
+        (``motion`` sensor; NaN for a neighbour just come into range), or
+        ``(0, 2)`` without that sensor.
     """
 
     own_id: int
@@ -69,6 +73,7 @@ class LocalView:
     wheels: np.ndarray
     leaders: np.ndarray
     borders: np.ndarray
+    motion: np.ndarray = field(default_factory=lambda: _EMPTY2)
 
     @property
     def k(self) -> int:
@@ -88,6 +93,7 @@ class LocalView:
         wheels: np.ndarray | None = None,
         leaders: np.ndarray | None = None,
         borders: np.ndarray | None = None,
+        motion: np.ndarray | None = None,
     ) -> LocalView:
         """A view built by hand (tests, and brains used outside the engine).
 
@@ -108,6 +114,7 @@ class LocalView:
             wheels=np.empty(0) if wheels is None else np.asarray(wheels, dtype=float),
             leaders=_EMPTY2 if leaders is None else np.asarray(leaders, dtype=float),
             borders=_EMPTY2 if borders is None else np.asarray(borders, dtype=float),
+            motion=_EMPTY2 if motion is None else np.asarray(motion, dtype=float).reshape(-1, 2),
         )
 
 
@@ -142,7 +149,7 @@ class ViewBatch:
         ``(n,)`` and ``(n, 2)`` proprioception, or None.
     extra
         Optional sensors' arrays: ``leader_offsets``/``leaders``,
-        ``border_offsets``/``borders``, ``pose``.
+        ``border_offsets``/``borders``, ``pose``, ``motion`` ``(E, 2)``.
     """
 
     __slots__ = (
@@ -212,6 +219,9 @@ class ViewBatch:
             leaders=self._csr("leaders", i),
             borders=self._csr("borders", i),
         )
+        motion = self.extra.get("motion")
+        if motion is not None:
+            kw["motion"] = motion[a:b].copy()
         pose = self.extra.get("pose")
         if pose is not None:
             return LocalisedView(**kw, pose=pose[i].copy())
@@ -252,6 +262,8 @@ class ViewBatch:
             extra[name] = self.extra[name][sub]
         if "pose" in self.extra:
             extra["pose"] = self.extra["pose"][rows]
+        if "motion" in self.extra:
+            extra["motion"] = self.extra["motion"][idx]
         return ViewBatch(
             uid=self.uid[rows],
             offsets=offsets,

@@ -310,6 +310,8 @@ class Simulation:
         self._start_of: dict[int, np.ndarray] = {}
         self.channel = Channel(self.comms, self.sensing.range)
         self.tracker = None if self.uses_comms else Tracker()
+        for sensor in self._sensors:
+            sensor.reset()
         n0 = self.start.shape[0]
         self.recorder = Recorder(self.engine.record_every or max(1, n0 // 50))
         self._build_groups()
@@ -440,7 +442,7 @@ class Simulation:
         wheels = self.dynamics.wheels(w.state)
         extra: dict[str, np.ndarray] = {}
         if self._sensors:
-            ctx = SensorContext(w.positions, heading, w.role, self.arena)
+            ctx = SensorContext(w.positions, heading, w.role, self.arena, links)
             for s in self._sensors:
                 extra.update(s.read(ctx, self._rng_sensors))
         batch = ViewBatch(

@@ -35,7 +35,9 @@ __all__ = [
     "random_scenario",
     "growth_scenario",
     "failure_scenario",
+    "central_robot",
     "region_for",
+    "seeded_scenario",
     "control_neighbours",
     "edge_agreement",
     "reproduce",
@@ -112,6 +114,36 @@ def random_scenario(
         data["record"] = {"every": record_every}
     if options:
         data["protocol_options"] = dict(options)
+    return scenario_from_dict(data)
+
+
+def central_robot(scenario: Scenario) -> int:
+    """The uid of the robot nearest the centroid of the scenario's start (the
+    experimenter's choice of the seed robot for ``ch3-scalable-seeded``)."""
+    from swarmshaper.build import seeds, start_positions
+
+    x0 = start_positions(scenario, seeds(scenario.seed)[0])
+    return int(np.argmin(np.hypot(*(x0 - x0.mean(axis=0)).T)))
+
+
+def seeded_scenario(
+    n: int,
+    *,
+    seed: int = 0,
+    tau: float = TAU,
+    t_max: float = 60.0,
+    record_every: int = 0,
+    options: dict[str, Any] | None = None,
+) -> Scenario:
+    """:func:`random_scenario` for ``ch3-scalable-seeded``, with the robot
+    nearest the start's centroid told it is the seed, and sampling period
+    ``tau``."""
+    sc = random_scenario(n, "ch3-scalable-seeded", seed=seed, t_max=t_max)
+    data = _base("ch3-scalable-seeded", n, seed, t_max, "converged")
+    data["control"] = {"tau": tau}
+    if record_every:
+        data["record"] = {"every": record_every}
+    data["protocol_options"] = {"seed_robot": central_robot(sc), **(options or {})}
     return scenario_from_dict(data)
 
 

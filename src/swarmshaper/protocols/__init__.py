@@ -5,6 +5,7 @@ from swarmshaper.protocols import (  # noqa: F401
     ch2_conflict,
     ch2_most_neighbour,
     ch3_scalable,
+    ch3_seeded,
     ch4_arbitrary,
     ch5_leader_follower,
     ch6_follow,

@@ -8,6 +8,10 @@ asks for (:attr:`~swarmshaper.engine.brain.Brain.sensors`) or a scenario adds:
     displacement to every leader, at any range (Chapter 5);
 ``borders``
     displacement to the nearest point of each arena wall within range;
+``motion``
+    how each tracked neighbour's displacement changed since the previous
+    sample (a robot that cannot communicate still sees who moves; the
+    Chapter 3 seeded variant tells a settled neighbour by its stillness);
 ``localisation``
     the robot's own pose in the arena frame, from an overhead camera or a
     similar localisation system (Chapter 6's path follower and the lab).  It
@@ -42,15 +46,19 @@ class SensorContext:
         ``(n,)`` role codes.
     arena
         ``(xmin, ymin, xmax, ymax)`` or None.
+    links
+        This step's sensing links
+        (:class:`~swarmshaper.engine.sensors.neighbours.Links`), or None.
     """
 
-    __slots__ = ("positions", "heading", "role", "arena")
+    __slots__ = ("positions", "heading", "role", "arena", "links")
 
-    def __init__(self, positions, heading, role, arena) -> None:
+    def __init__(self, positions, heading, role, arena, links=None) -> None:
         self.positions = positions
         self.heading = heading
         self.role = role
         self.arena = arena
+        self.links = links
 
 
 class Sensor:
@@ -72,7 +80,10 @@ class Sensor:
     def read(self, ctx: SensorContext, rng: np.random.Generator) -> dict[str, np.ndarray]:
         raise NotImplementedError
 
+    def reset(self) -> None:
+        """Forget what earlier steps left (a sensor with memory; the run restarts)."""
+
 
 SENSORS: Registry[type[Sensor]] = Registry("sensor", "sensing.extra")
 
-from swarmshaper.engine.sensors import borders, leaders, localisation  # noqa: E402, F401
+from swarmshaper.engine.sensors import borders, leaders, localisation, motion  # noqa: E402, F401
