@@ -16,6 +16,11 @@ Usage::
     python benchmarks/study_ch3_scale.py --sizes 100 1000 --seeds 20 --t-max 60
     python benchmarks/study_ch3_scale.py --sizes 10000 --seeds 1 --t-max 60
     python benchmarks/study_ch3_scale.py --sizes 100 --options '{"min_interval": 0.1}'
+    python benchmarks/study_ch3_scale.py --protocol ch3-scalable-seeded --tau 0.05 \
+        --sizes 10000 --seeds 1 --t-max 400
+
+``ch3-scalable-seeded`` runs are ``experiments.ch3.seeded_scenario``: the same
+start, the robot nearest its centroid told it is the seed, and ``--tau``.
 """
 
 from __future__ import annotations
@@ -30,12 +35,12 @@ from pathlib import Path
 
 import numpy as np
 
-from swarmshaper.experiments.ch3 import random_scenario
+from swarmshaper.experiments.ch3 import TAU, random_scenario, seeded_scenario
 from swarmshaper.runner import run
 
 
-def _one(args: tuple[int, str, int, float, bool, dict]) -> dict:
-    n, protocol, seed, t_max, keep, options = args
+def _one(args: tuple[int, str, int, float, bool, dict, float]) -> dict:
+    n, protocol, seed, t_max, keep, options, tau = args
     t0 = time.perf_counter()
     progress = None
     if n >= 5000:  # one long run: a bar over its simulated seconds
@@ -48,17 +53,16 @@ def _one(args: tuple[int, str, int, float, bool, dict]) -> dict:
                 bar.n = round(min(done, total), 2)
                 bar.refresh()
 
-    res = run(
-        random_scenario(
-            n,
-            protocol,
-            seed=seed,
-            t_max=t_max,
-            options=options,
-            record_every=50 if n >= 5000 else 0,  # a recording of 10,000 robots per step is 1 GB
-        ),
-        progress=progress,
-    )
+    every = 50 if n >= 5000 else 0  # a recording of 10,000 robots per step is 1 GB
+    if protocol == "ch3-scalable-seeded":  # the robot nearest the centre is the seed
+        sc = seeded_scenario(
+            n, seed=seed, tau=tau, t_max=t_max, options=options, record_every=every
+        )
+    else:
+        sc = random_scenario(
+            n, protocol, seed=seed, t_max=t_max, options=options, record_every=every
+        )
+    res = run(sc, progress=progress)
     m = res.metrics
     row = {
         k: m.get(k)
@@ -97,6 +101,9 @@ def main() -> None:
     ap.add_argument(
         "--options", type=json.loads, default={}, help="protocol options, JSON (e.g. '{}')"
     )
+    ap.add_argument(
+        "--tau", type=float, default=TAU, help="sampling period (s), ch3-scalable-seeded only"
+    )
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--out", type=Path, default=Path("out/ch3-scale"))
     args = ap.parse_args()
@@ -104,7 +111,7 @@ def main() -> None:
 
     print(
         f"python {platform.python_version()}, numpy {np.__version__}, {os.cpu_count()} cores; "
-        f"{args.protocol} {json.dumps(args.options)}, t_max {args.t_max:g} s, "
+        f"{args.protocol} {json.dumps(args.options)}, tau {args.tau:g} s, t_max {args.t_max:g} s, "
         f"seeds 0..{args.seeds - 1}"
     )
     print()
@@ -118,7 +125,10 @@ def main() -> None:
     from swarmshaper.formations.scalable import ScalableFormation
 
     for n in args.sizes:
-        jobs = [(n, args.protocol, k, args.t_max, k == 0, args.options) for k in range(args.seeds)]
+        jobs = [
+            (n, args.protocol, k, args.t_max, k == 0, args.options, args.tau)
+            for k in range(args.seeds)
+        ]
         workers = 1 if n >= 5000 else args.workers
         from tqdm import tqdm
 

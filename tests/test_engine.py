@@ -136,6 +136,7 @@ def test_every_protocol_is_deterministic(protocol):
         "ch4-arbitrary-plus",
         "ch3-scalable",
         "ch3-scalable-plus",
+        "ch3-scalable-seeded",
     ],
 )
 def test_translation_invariance(protocol):

@@ -258,6 +258,10 @@ class SeededProtocol(Brain):
         o = self.options
         tau, v = self.tau, float(o.speed)
         bank = workspace.get("ch3-seeded-memory", MemoryBank)
+        if any(m is None for m in memories):
+            # a robot that joined this step gets its memory at the next one: it
+            # starts as a fresh free robot (it moves, so nobody takes it as settled)
+            memories = [SeededMemory(False) if m is None else m for m in memories]
         loose = [m for m in memories if m._bank is not bank]
         if loose:
             bank.bind(loose)
