@@ -152,7 +152,9 @@ def test_reproduce_small(tmp_path):
     import json
 
     s = json.loads((tmp_path / "summary.json").read_text())
-    assert len(s["table_3_1"]) == 2 and len(s["teams"]) == 2
+    assert len(s["table_3_1"]) == 2 and len(s["teams"]) == 4
+    assert {r["protocol"] for r in s["success"]} == {*ch3.VARIANTS, ch3.SEEDED}
+    assert "ch3-scalable-seeded" in (tmp_path / "teams.md").read_text()
 
 
 def test_repaired_connected_start_is_connected_uniform_and_seeded():

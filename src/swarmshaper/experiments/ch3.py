@@ -30,6 +30,7 @@ from swarmshaper.scenario import Scenario, scenario_from_dict
 __all__ = [
     "THESIS",
     "VARIANTS",
+    "SEEDED",
     "TAU",
     "thesis_scenario",
     "random_scenario",
@@ -47,6 +48,8 @@ THESIS: dict[str, Any] = json.loads(
     resources.files("swarmshaper.experiments").joinpath("thesis_ch3.json").read_text()
 )
 VARIANTS = ("ch3-scalable", "ch3-scalable-plus")
+#: beyond the chapter: a seed robot, stillness as a signal (docs/ch3.md)
+SEEDED = "ch3-scalable-seeded"
 #: our sampling period of (3.7) (the thesis prints none)
 TAU = 0.01
 #: side of the start square of the 9-robot case (m)
@@ -457,7 +460,7 @@ def reproduce(
     written.append(out / "table_3_1.md")
 
     # success of the 9-robot case under the converged rule
-    jobs = [(p, k, "converged", t_max, 0) for p in VARIANTS for k in range(seeds)]
+    jobs = [(p, k, "converged", t_max, 0) for p in (*VARIANTS, SEEDED) for k in range(seeds)]
     success = run_parallel(_thesis_one, jobs, workers=workers, progress=progress)
     md = [
         f"# The 9-robot case of Section 3.6: {seeds} random starts per variant",
@@ -470,7 +473,7 @@ def reproduce(
         "min separation (m) | connected throughout | median defects at the end |",
         "|---|---|---|---|---|---|---|",
     ]
-    for p in VARIANTS:
+    for p in (*VARIANTS, SEEDED):
         sel = [r for r in success if r["protocol"] == p]
         ok = [r for r in sel if r["converged"]]
         md.append(
@@ -494,25 +497,32 @@ def reproduce(
         plot_team_size(res.recording, axes[1])
         axes[1].set_title("team size and formation error")
         written.append(save_figure(fig, out / f"{kind}.png"))
-    jobs = [(kind, VARIANTS[1], k) for kind in ("growth", "failure") for k in range(team_seeds)]
+    jobs = [
+        (kind, p, k)
+        for p in (VARIANTS[1], SEEDED)
+        for kind in ("growth", "failure")
+        for k in range(team_seeds)
+    ]
     teams = run_parallel(_team_one, jobs, workers=workers, progress=progress)
     md = [
-        f"# Robots joining and leaving: {team_seeds} seeds each, {VARIANTS[1]}",
+        f"# Robots joining and leaving: {team_seeds} seeds each, {VARIANTS[1]} and {SEEDED}",
         "",
         "growth: 9 robots, then 3 waves of 3 at t = 8, 20, 32 s placed within 18 m of a",
         "member (join = {count, near}); failure: 18 robots, a third removed at t = 10 s.",
         "Re-converged: the lattice measure's converged (links in Upsilon, connected, no",
         "shared site) holds again after the event, before the next event or t_max.",
         "",
-        "| run | every event re-converged | last event re-converged | "
+        f"{SEEDED}: robot 0 is the seed; newcomers start free.",
+        "",
+        "| run | variant | every event re-converged | last event re-converged | "
         "converged at the end | median time after the last event (s) | connected throughout "
         "| re-converged, of the runs that stayed connected |",
-        "|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|",
     ]
-    for kind in ("growth", "failure"):
-        sel = [r for r in teams if r["kind"] == kind]
+    for p, kind in ((p, kind) for p in (VARIANTS[1], SEEDED) for kind in ("growth", "failure")):
+        sel = [r for r in teams if r["kind"] == kind and r["protocol"] == p]
         md.append(
-            f"| {kind} | {sum(r['reconverged_all'] for r in sel)}/{len(sel)} | "
+            f"| {kind} | {p} | {sum(r['reconverged_all'] for r in sel)}/{len(sel)} | "
             f"{sum(r['reconverged_last'] for r in sel)}/{len(sel)} | "
             f"{sum(bool(r['converged']) for r in sel)}/{len(sel)} | "
             f"{_fmt(_median([r['after_s'][-1] for r in sel if r['after_s']]))} | "
