@@ -146,8 +146,9 @@ def emulate_cmd(
 
     Rehearse the live loop with no hardware: run `swarmshaper lab run LAB.toml`
     (without --emulate) with [camera] source the printed stream URL.
-    Stops at --duration or Ctrl-C (exit 0).
+    Stops at --duration, Ctrl-C or SIGTERM (exit 0).
     """
+    import signal
     import time
 
     from swarmshaper.lab.config import load_lab
@@ -161,6 +162,11 @@ def emulate_cmd(
     except InputError as e:
         _fail(e if e.file is not None or e.field.startswith("--") else e.in_file(str(lab_file)))
     n = len(rh.lab.endpoints)
+
+    def _terminate(signum, frame):  # SIGTERM stops it as Ctrl-C does (scripts, CI)
+        raise KeyboardInterrupt
+
+    before = signal.signal(signal.SIGTERM, _terminate)
     try:
         rh.start()
         click.echo(
@@ -176,6 +182,7 @@ def emulate_cmd(
     finally:
         summary = rh.summary()
         rh.stop()
+        signal.signal(signal.SIGTERM, before)
     if as_json:
         click.echo(json.dumps(summary))
     else:
