@@ -78,6 +78,7 @@ def _one(args: tuple[int, str, int, float, bool, dict, float]) -> dict:
             "shape_error",
         )
     }
+    row["seed"] = seed
     row["wall_s"] = time.perf_counter() - t0
     if keep:
         rec = res.recording
@@ -144,6 +145,14 @@ def main() -> None:
             f"{_med([r['wall_s'] for r in rows])} |",
             flush=True,
         )
+        for r in rows:
+            if not r["converged"]:
+                print(
+                    f"  seed {r['seed']} not converged at {r['sim_time']:.1f} s: "
+                    f"{r['lattice_defects']} defects, formation error "
+                    f"{r['formation_error']:.3g} m",
+                    flush=True,
+                )
         plt = _plt()
         fig, ax = plt.subplots(figsize=(7, 7))
         r0 = rows[0]

@@ -37,10 +37,11 @@ communication.
   settled robots' centroid (outwards, past the front) and keeps that
   direction until a site shows: a straight line leaves any finite patch or
   meets one of its holes, so a robot the front engulfed gets out.
-* A free robot that senses no settled neighbour circles in place; one that
-  senses nobody goes back to where it last saw its neighbours (dead
-  reckoning from its own steps), so that the growing front does not strand
-  it.
+* A free robot that senses no settled neighbour circles in place, except
+  that when neighbours go out of its range and it is left with fewer than
+  ``follow_below`` it goes to where it last saw them (dead reckoning from
+  its own steps): robots recruited by the front leave their neighbourhood,
+  and the few left behind follow them instead of being stranded.
 
 Assumptions beyond the chapter
 ------------------------------
@@ -104,6 +105,9 @@ class SeededOptions(StrictModel):
     margin
         Candidate sites lie within ``R - margin`` m, so that a robot on one
         would be sensed.
+    follow_below
+        A waiting robot left with fewer than this many neighbours when some go
+        out of range goes to where it last saw those (0: never).
     """
 
     seed_robot: Annotated[int, Field(ge=0)] = 0
@@ -112,9 +116,10 @@ class SeededOptions(StrictModel):
     dither_period: Positive = 2.0
     still_tol: Positive = 1e-4
     margin: Annotated[float, Field(ge=0.0)] = 0.5
+    follow_below: Annotated[int, Field(ge=0, le=1000)] = 4
 
 
-_FIELDS = ("settled", "step", "clock", "home", "wander")
+_FIELDS = ("settled", "step", "clock", "home", "wander", "sum_prev", "deg_prev")
 
 
 class MemoryBank:
@@ -135,6 +140,8 @@ class MemoryBank:
         self.clock = np.zeros(0, dtype=np.int64)
         self.home = np.zeros((0, 2))
         self.wander = np.zeros((0, 2))
+        self.sum_prev = np.zeros((0, 2))
+        self.deg_prev = np.zeros(0, dtype=np.int64)
 
     def bind(self, memories: list[SeededMemory]) -> None:
         """Give every memory not yet in this bank a slot, with its values."""
@@ -167,11 +174,15 @@ class SeededMemory:
     clock
         Samples since it arrived (its dither phase).
     home
-        ``(2,)`` displacement to where it last saw its neighbours' centroid,
-        kept up to date by its own steps; NaN when it has none.
+        ``(2,)`` displacement to where it last saw a neighbour that went out
+        of range (the mean of those that left at once), kept up to date by
+        its own steps; NaN when it has none.
     wander
         ``(2,)`` the unit direction it keeps while it sees settled robots but
         no site for it (set, outwards, when that starts); NaN otherwise.
+    sum_prev, deg_prev
+        ``(2,)`` the sum of its sensed displacements and their number at the
+        last sample (to tell where the neighbours that left range were).
     """
 
     __slots__ = ("_bank", "_slot", "_local")
@@ -180,10 +191,10 @@ class SeededMemory:
         self._bank: MemoryBank | None = None
         self._slot = -1
         nan2 = (math.nan, math.nan)
-        self._local = (bool(settled), (0.0, 0.0), 0, nan2, nan2)
+        self._local = (bool(settled), (0.0, 0.0), 0, nan2, nan2, (0.0, 0.0), 0)
 
     def values(self) -> tuple:
-        """``(settled, step, clock, home, wander)``."""
+        """``(settled, step, clock, home, wander, sum_prev, deg_prev)``."""
         if self._bank is None:
             return self._local
         b, i = self._bank, self._slot
@@ -193,6 +204,8 @@ class SeededMemory:
             int(b.clock[i]),
             tuple(b.home[i].tolist()),
             tuple(b.wander[i].tolist()),
+            tuple(b.sum_prev[i].tolist()),
+            int(b.deg_prev[i]),
         )
 
     settled = property(lambda self: self.values()[0])
@@ -271,6 +284,8 @@ class SeededProtocol(Brain):
         clock = bank.clock[slot]
         home = bank.home[slot]
         wander = bank.wander[slot]
+        sum_prev = bank.sum_prev[slot]
+        deg_prev = bank.deg_prev[slot]
         obs, d = batch.observer, batch.displacements
         motion = batch.extra.get("motion")
         if motion is None:
@@ -373,16 +388,21 @@ class SeededProtocol(Brain):
             wander[fresh] = np.where(wn[:, None] > 1e-9, w / np.maximum(wn, 1e-300)[:, None], spare)
         wander[~go_out] = np.nan
         cmd[go_out] = v * wander[go_out]
+        # where did the neighbours that left range go?  The kept links' previous
+        # readings (d - motion) take their share out of the last sample's sum
         deg = np.diff(batch.offsets)
-        seen = deg > 0
-        centroid = sum_rows(obs, d, n) / np.maximum(deg, 1)[:, None]
-        home[seen] = centroid[seen]
+        kept = ~unknown
+        n_kept = np.bincount(obs[kept], minlength=n)
+        kept_prev = sum_rows(obs[kept], d[kept] - motion[kept], n)
+        gone = deg_prev - n_kept
+        lost = (gone > 0) & (deg < o.follow_below)
+        home[lost] = (sum_prev[lost] - kept_prev[lost]) / gone[lost, None] - step[lost]
         hn = np.hypot(home[:, 0], home[:, 1])
-        homing = idle & ~seen & np.isfinite(hn) & (hn > v * tau)
+        homing = idle & ~seeking & np.isfinite(hn) & (hn > v * tau)
         cmd[homing] = v * home[homing] / hn[homing, None]
+        home[idle & ~seeking & ~homing] = np.nan  # there: nobody to follow any more
         circle = idle & ~go_out & ~homing
         cmd[circle] = dither[circle]
-        home[idle & ~seen & ~homing] = np.nan  # arrived where it last saw someone
 
         # -- memory ---------------------------------------------------------------
         new_step = tau * cmd
@@ -392,4 +412,6 @@ class SeededProtocol(Brain):
         bank.clock[slot] = clock + 1
         bank.home[slot] = home
         bank.wander[slot] = wander
+        bank.sum_prev[slot] = sum_rows(obs, d, n)
+        bank.deg_prev[slot] = deg
         return cmd
