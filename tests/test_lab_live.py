@@ -83,7 +83,6 @@ class Robots:
         for i in range(n):
             s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             s.bind(("127.0.0.1", port_base + i))
-            s.settimeout(0.01)
             self.socks.append(s)
         self.receivers = [RobotReceiver(i, watchdog=0.5, max_speed=1.0) for i in range(n)]
         self.got: list[list] = [[] for _ in range(n)]
@@ -92,14 +91,14 @@ class Robots:
         self._thread.start()
 
     def _loop(self) -> None:
+        import select
+
         while self._run:
-            for i, s in enumerate(self.socks):
-                try:
-                    data, sender = s.recvfrom(64)
-                except (TimeoutError, BlockingIOError):
-                    continue
-                msg = decode(data)
-                self.got[i].append(msg)
+            ready, _, _ = select.select(self.socks, [], [], 0.01)
+            for s in ready:
+                i = self.socks.index(s)
+                data, sender = s.recvfrom(64)
+                self.got[i].append(decode(data))
                 ack = self.receivers[i].receive(data, time.monotonic())
                 if ack is not None:
                     s.sendto(encode(ack), sender)
@@ -179,6 +178,7 @@ def test_folder_open_loop_commands_are_clipped_and_end_with_the_stop(still_frame
     assert m["converged"] is False  # the robots in the frames never move
     assert m["overruns"] <= 11
     assert m["link"]["clipped"] > 0 and m["link"]["loss"] == 0.0
+    assert m["link"]["rate_limited"] == 0  # a quick step after a slow one waits instead
     assert m["stop_acked"] == [0, 1, 2, 3, 4]
     for i, got in enumerate(robots.got):
         kinds = [g.kind for g in got]
@@ -240,6 +240,16 @@ def test_pacer_counts_overruns_and_never_sleeps_negative():
     # on time: sleep to the tick; late: start again from then, no catching up
     assert ticks == [0.05, 0.1, 0.17, 0.22]
     assert slept == pytest.approx([0.05, 0.04, 0.04])
+    # commands closer than the link's rate limit allows wait for it
+    p = Pacer(Frames([]), clock=lambda: t[0], sleep=sleep, min_send_interval=0.02)
+    t[0], slept[:] = 1.0, []
+    p.before_send()
+    t[0] += 0.005
+    p.before_send()
+    assert p.send_waits == 1 and t[0] == pytest.approx(1.0201)
+    t[0] += 0.05
+    p.before_send()
+    assert p.send_waits == 1
 
 
 def _fails(args, out: Path) -> str:
@@ -305,3 +315,29 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, still_frames):
         busy = hold.getsockname()[1]
         line = _fails(["emulate", f, "--port", busy, "--duration", 1], out)
         assert f"--port: cannot bind 127.0.0.1:{busy}" in line
+
+
+class InterruptedFrames(FileFrames):
+    """Ctrl-C arrives while the 8th frame is read."""
+
+    def next(self, timeout=None):
+        if self.count == 7:
+            raise KeyboardInterrupt
+        return super().next(timeout)
+
+
+def test_ctrl_c_ends_the_run_with_the_emergency_stop(still_frames):
+    base = free_port_base(5, start=50100, step=59)
+    robots = Robots(base)
+    try:
+        src = InterruptedFrames(frames(str(still_frames)))
+        m = run_live(lab_from_dict(_lab(still_frames, base)), source=src).metrics
+    finally:
+        robots.close()
+    assert m["end_reason"] == "interrupted" and m["stop_acked"] == [0, 1, 2, 3, 4]
+    # calibration and start-up took frames 1 and 2; steps on frames 3..7, then Ctrl-C
+    assert m["camera"]["frames"] == 5
+    for i, got in enumerate(robots.got):
+        kinds = [g.kind for g in got]
+        assert kinds == ["resume"] + ["wheels"] * 6 + ["stop"] * 3, (i, kinds)
+        assert robots.receivers[i].stopped

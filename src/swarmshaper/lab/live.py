@@ -20,7 +20,8 @@ says.  The run:
    buffered ones are dropped); a file source its next frame, one per tick.
    A step that finds the next tick already past is an overrun: it is
    counted and the schedule restarts from now, nothing sleeps a negative
-   time;
+   time.  Commands closer together than the link's ``rate_hz`` allows (a
+   quick step after a slow one) wait for it instead of being dropped;
 5. ends at the scenario's stop rule or ``t_max``, when the source runs out
    of frames, or on Ctrl-C (``end_reason``); every robot is then sent the
    emergency stop, whatever ended the run.
@@ -48,7 +49,7 @@ __all__ = ["Pacer", "run_live"]
 END_REASONS = ("stop_rule", "t_max", "source_ended", "interrupted")
 
 #: how long the run waits for the robots to ack the emergency stop (s)
-STOP_ACK_WAIT = 0.2
+STOP_ACK_WAIT = 0.5
 
 #: how long a tick waits for a new frame from a live source, as a share of the period
 FRAME_WAIT = 0.25
@@ -71,6 +72,10 @@ class Pacer:
     frame_wait
         At a tick with no new frame from a live source, how long to wait for
         one, as a share of the period (then the step goes on without).
+    min_send_interval
+        The link's rate limit (s between two commands to a robot): a send
+        that would come sooner (a quick step after a slow one) waits for it,
+        rather than being dropped by the link (``send_waits`` counts them).
     """
 
     def __init__(
@@ -81,8 +86,12 @@ class Pacer:
         poll=None,
         poll_every=0.005,
         frame_wait=FRAME_WAIT,
+        min_send_interval=0.0,
     ) -> None:
         self.frames = frames
+        self.min_send_interval = float(min_send_interval)
+        self._last_send: float | None = None
+        self.send_waits = 0
         self.frame_wait = float(frame_wait)
         self.clock = clock
         self.sleep = sleep
@@ -120,6 +129,15 @@ class Pacer:
             else:
                 self.stale += 1
         return img
+
+    def before_send(self) -> None:
+        """Called by the plant just before the commands go out."""
+        if self._last_send is not None:
+            until = self._last_send + self.min_send_interval + 1e-4
+            if self.clock() < until:
+                self.send_waits += 1
+                self._wait(until)
+        self._last_send = self.clock()
 
     def _wait(self, until: float) -> None:
         while True:
@@ -258,7 +276,7 @@ def run_live(
         last, startup_frames, t_seen = _wait_for_robots(
             cfg, frames, tracker, h, dictionary, marker_of, clock
         )
-        pacer = Pacer(frames, clock, sleep, poll=link.poll)
+        pacer = Pacer(frames, clock, sleep, poll=link.poll, min_send_interval=link.min_interval)
         t0 = clock()  # the poses' time stamps go on from the start-up's
         plant = LabPlant(
             link, pacer, h, tracker, marker_of, dictionary, clock=lambda: t_seen + clock() - t0
@@ -301,13 +319,14 @@ def run_live(
             "calibration": "file" if cfg.calibration_file is not None else "reference",
             "calibration_frames": cal_frames,
             "startup_frames": startup_frames,
-            "frames": pacer.steps - pacer.stale - int(pacer.ended),
+            "frames": int(frames.count) - cal_frames - startup_frames,
             "stale_ticks": pacer.stale,
             "frames_dropped": int(getattr(frames, "dropped", 0)),
             "robot_frames_unseen": plant.unseen,
         }
         m["stop_acked"] = stop_acked
         m["overruns"] = pacer.overruns
+        m["send_waits"] = pacer.send_waits
         busy = np.array(pacer.busy) if pacer.busy else np.zeros(1)
         m["step_busy_ms"] = {
             "median": round(1e3 * float(np.median(busy)), 3),

@@ -122,7 +122,8 @@ class LabPlant:
         The command link; robot ``uid`` is link robot ``uid``.
     camera
         ``camera(dt) -> frame``: the frame once one control period has passed
-        (None: no new frame; every robot keeps its last pose, unseen).
+        (None: no new frame; every robot keeps its last pose, unseen).  Its
+        ``before_send()``, if it has one, is called before the commands go out.
     homography
         Pixel -> world.
     tracker
@@ -155,6 +156,9 @@ class LabPlant:
         self.unseen = 0
 
     def apply(self, world, command: np.ndarray, dt: float) -> None:
+        before_send = getattr(self.camera, "before_send", None)
+        if before_send is not None:
+            before_send()
         for r, uid in enumerate(world.uid.tolist()):
             self.link.send_wheels(int(uid), float(command[r, 0]), float(command[r, 1]))
         frame = self.camera(dt)
