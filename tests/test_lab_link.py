@@ -223,3 +223,20 @@ def test_a_robot_at_its_own_address():
     for bad in ({"x": "h:1"}, {"1": "nohost"}, {"1": "h:0"}, {"1": "h:99999"}):
         with pytest.raises(InputError, match="link.robots"):
             robot_addresses(LinkModel(robots=bad))
+
+
+def test_a_live_session_numbers_from_the_clock_so_a_robot_that_saw_the_last_run_accepts_it():
+    from swarmshaper.lab.link import session_first_seq
+    from swarmshaper.lab.protocol import Message, RobotReceiver, encode
+
+    rx = RobotReceiver(robot=3, watchdog=0.5)
+    first = session_first_seq(1_800_000_000.0)
+    # a run of 60 s at 1 kHz (the rate cap) sends at most 60,000 numbers
+    for k in range(3):
+        assert rx.receive(encode(Message("wheels", 3, first + k, 0.0, 0.1, 0.1)), now=0.0)
+    last = first + 60_000
+    assert rx.receive(encode(Message("wheels", 3, last, 0.0, 0.1, 0.1)), now=0.0)
+    nxt = session_first_seq(1_800_000_060.5)  # the next run, started after the last ended
+    assert nxt > last
+    assert rx.receive(encode(Message("wheels", 3, nxt, 0.0, 0.1, 0.1)), now=0.1)
+    assert not rx.receive(encode(Message("wheels", 3, first, 0.0, 0.1, 0.1)), now=0.2)

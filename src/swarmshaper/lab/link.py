@@ -20,7 +20,7 @@ import numpy as np
 from swarmshaper.errors import InputError
 from swarmshaper.lab.protocol import Message, RobotReceiver, decode, encode
 
-__all__ = ["CommandLink", "RobotEndpoint", "LinkStats"]
+__all__ = ["CommandLink", "LinkStats", "RobotEndpoint", "session_first_seq"]
 
 
 class LinkStats:
@@ -51,6 +51,20 @@ class LinkStats:
             "latency_median_ms": None if not self.rtt else round(1e3 * float(np.median(rtt)), 3),
             "latency_max_ms": None if not self.rtt else round(1e3 * float(rtt.max()), 3),
         }
+
+
+def session_first_seq(now: float | None = None) -> int:
+    """A live session's first sequence number: the wall clock in milliseconds,
+    modulo 2**32.
+
+    A robot accepts only numbers above the last it accepted, and keeps that
+    across runs.  A session that sends fewer than 1000 messages a second to a
+    robot ends below the next session's start, so a new ``lab run`` is
+    accepted by robots that saw the last one.  The count wraps every 49.7
+    days; the first run after a wrap needs the robots restarted.
+    """
+    t = _time.time() if now is None else float(now)
+    return max(1, int(t * 1000.0) % (2**32))
 
 
 def _bind(address: str, port: int, field: str) -> socket.socket:
@@ -85,6 +99,10 @@ class CommandLink:
         and reordering on loopback).
     addresses
         Robot -> ``(host, port)`` for robots not at ``address:port_base + id``.
+    first_seq
+        Every robot's first sequence number (:func:`session_first_seq` for a
+        live run, so that robots that remember the last run's numbers accept
+        the new run's without a restart).
     """
 
     def __init__(
@@ -96,7 +114,11 @@ class CommandLink:
         clock: Callable[[], float] = _time.monotonic,
         send_filter: Callable[[bytes, tuple], list] | None = None,
         addresses: dict[int, tuple[str, int]] | None = None,
+        first_seq: int = 1,
     ) -> None:
+        if not 1 <= int(first_seq) < 2**32:
+            raise ValueError("first_seq must be in 1 .. 2**32 - 1")
+        self.first_seq = int(first_seq)
         self.address = address
         self.port_base = int(port_base)
         self.addresses = dict(addresses or {})
@@ -112,7 +134,9 @@ class CommandLink:
 
     def _send(self, robot: int, kind: str, left: float = 0.0, right: float = 0.0) -> bool:
         now = self.clock()
-        seq = self._seq.get(robot, 0) + 1
+        seq = self._seq.get(robot, self.first_seq - 1) + 1
+        if seq >= 2**32:
+            raise OverflowError(f"robot {robot}: the uint32 sequence numbers ran out")
         self._seq[robot] = seq
         data = encode(Message(kind, robot, seq, now, left, right))
         dest = self.addresses.get(robot, (self.address, self.port_base + robot))

@@ -40,6 +40,7 @@ import numpy as np
 
 from swarmshaper.errors import InputError
 from swarmshaper.lab.config import LabConfig
+from swarmshaper.lab.link import session_first_seq
 from swarmshaper.lab.poses import PoseTracker, calibrate, detect_markers, load_homography
 from swarmshaper.lab.run import LabPlant, lab_setup
 
@@ -268,7 +269,8 @@ def run_live(
     stopped = False
     frames = source if source is not None else open_source(cfg.source_path())
     try:
-        link = setup.command_link(clock)
+        # numbered from the wall clock: robots that saw an earlier run accept this one
+        link = setup.command_link(clock, first_seq=session_first_seq())
         first_wait = max(cfg.startup_s, 1.0)
         h, cal_frames = _calibration(cfg, frames, dictionary, first_wait)
         reference = set(cfg.reference or ())

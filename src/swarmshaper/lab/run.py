@@ -46,7 +46,8 @@ class LinkModel(StrictModel):
     port_base: Annotated[int, Field(ge=1024, le=65000)] = 47000
     #: robot uid -> "host:port", for robots not at address:port_base + uid
     robots: dict[str, str] | None = None
-    rate_hz: Positive = 50.0
+    #: at most 1 kHz, so that sessions numbered by the clock never overlap
+    rate_hz: Annotated[Positive, Field(le=1000.0)] = 50.0
     watchdog_s: Positive = 0.5
     max_speed: Positive | None = None
 
@@ -216,7 +217,7 @@ class LabSetup:
         """The link's clip limit: ``[link] max_speed``, else the model's wheel limit."""
         return self.link.max_speed or (self.dynamics.max_wheel_speed or 1e9)
 
-    def command_link(self, clock, send_filter=None):
+    def command_link(self, clock, send_filter=None, first_seq: int = 1):
         """The :class:`~swarmshaper.lab.link.CommandLink` to the robots."""
         from swarmshaper.lab.link import CommandLink
 
@@ -229,6 +230,7 @@ class LabSetup:
             clock=clock,
             send_filter=send_filter,
             addresses=self.addresses,
+            first_seq=first_seq,
         )
 
 
