@@ -186,3 +186,12 @@ def test_same_seed_same_run():
     )
     a, b = run(sc), run(sc)
     np.testing.assert_array_equal(a.recording.positions, b.recording.positions)
+
+
+def test_the_example_names_the_robot_nearest_its_centre_as_the_seed():
+    from pathlib import Path
+
+    from swarmshaper.scenario import load_scenario
+
+    sc = load_scenario(Path(__file__).resolve().parents[1] / "examples" / "ch3-seeded.toml")
+    assert sc.protocol_options.seed_robot == central_robot(sc)
