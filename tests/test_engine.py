@@ -83,6 +83,7 @@ def test_local_view_holds_no_global_data():
         "wheels",
         "leaders",
         "borders",
+        "motion",  # changes of the sensed displacements: relative, like them
     }
     v = LocalView.make(np.zeros((0, 2)), own_claim=0)
     assert not hasattr(v, "__dict__")  # slots: nothing else can be attached
