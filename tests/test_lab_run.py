@@ -107,15 +107,21 @@ def test_lab_run_cli_json_and_bad_input(tmp_path):
     assert "cannot bind" in p.stderr and len(p.stderr.strip().splitlines()) == 1
 
 
-def test_markers_robots_map_the_markers_to_robots():
+def test_markers_robots_map_the_markers_to_robots(tmp_path):
     raw = read_toml(EX / "lab-emulated.toml")
     raw["link"]["port_base"] = _free_port_base(5)
     raw["controller"]["scenario"] = str(EX / "lab-scenario1.toml")
     raw["markers"]["robots"] = {"7": 0, "8": 1, "9": 2, "10": 3}  # robot 4 has none
     with pytest.raises(InputError, match="no marker for robot 4"):
         run_emulated(lab_from_dict(raw, EX))
-    raw["markers"]["robots"]["11"] = 4
-    raw["controller"]["scenario"] = str(EX / "lab-follow.toml")
+    # one robot carrying marker 12: seen in every frame of a short run
+    follow = (EX / "lab-follow.toml").read_text().replace("t_max = 120.0", "t_max = 2.0")
+    assert "t_max = 2.0" in follow
+    (tmp_path / "follow-short.toml").write_text(follow)
+    raw["controller"]["scenario"] = str(tmp_path / "follow-short.toml")
     raw["markers"]["robots"] = {"12": 0}
     raw["emulator"].update(loss=0.0, latency_s=0.0)
-    assert run_emulated(lab_from_dict(raw, EX)).metrics["reached"] is True
+    m = run_emulated(lab_from_dict(raw, EX)).metrics
+    assert m["sim_time"] == pytest.approx(2.0, abs=0.1)
+    assert m["poses"]["robot_frames_unseen"] == 0
+    assert m["poses"]["pose_error_max_m"] < 0.005

@@ -285,14 +285,15 @@ def _thesis_one(args: tuple[str, int, str, float, int]) -> dict[str, Any]:
     return row
 
 
-def _team_one(args: tuple[str, str, int]) -> dict[str, Any]:
+def _team_one(args: tuple[str, str, int, float | None]) -> dict[str, Any]:
     from swarmshaper.runner import run
 
-    kind, protocol, seed = args
+    kind, protocol, seed, t_max = args
+    kw = {} if t_max is None else {"t_max": t_max}
     sc = (
-        growth_scenario(protocol, seed=seed)
+        growth_scenario(protocol, seed=seed, **kw)
         if kind == "growth"
-        else failure_scenario(protocol, seed=seed)
+        else failure_scenario(protocol, seed=seed, **kw)
     )
     m = run(sc).metrics
     rec = m.get("recoveries") or []
@@ -334,6 +335,7 @@ def reproduce(
     progress: bool = False,
     workers: int | None = None,
     video: bool = True,
+    team_t_max: float | None = None,
 ) -> list[Any]:
     """Regenerate Section 3.6 and the growth and failure runs into ``out_dir``
     (with ``video``, also ``fig_3_1_trajectories.gif``, the Figure 3.1 run).
@@ -344,8 +346,9 @@ def reproduce(
     (``seeds`` starts of the 9-robot case per variant under the
     ``converged`` rule), ``growth.png`` / ``failure.png`` and ``teams.md``
     (``team_seeds`` seeds each), and ``summary.json`` with every row.
-    ``t_max`` bounds the 9-robot runs (simulated s).
-    Seeds are ``0..k-1`` (the scenario seed drives the start).
+    ``t_max`` bounds the 9-robot runs (simulated s); ``team_t_max``, when
+    given, the growth and failure runs instead of their own 60 and 40 s (for
+    quick checks).  Seeds are ``0..k-1`` (the scenario seed drives the start).
     """
     from pathlib import Path
 
@@ -490,7 +493,9 @@ def reproduce(
     from swarmshaper.runner import run
 
     for kind, build in (("growth", growth_scenario), ("failure", failure_scenario)):
-        sc = _recorded(build(VARIANTS[1], seed=0), 5)
+        sc = _recorded(
+            build(VARIANTS[1], seed=0, **({} if team_t_max is None else {"t_max": team_t_max})), 5
+        )
         res = run(sc)
         fig, axes = plt.subplots(1, 2, figsize=(12, 5.5))
         plot_paths(res.recording, axes[0], title=f"{kind}: {VARIANTS[1]}, seed 0", labels=False)
@@ -498,7 +503,7 @@ def reproduce(
         axes[1].set_title("team size and formation error")
         written.append(save_figure(fig, out / f"{kind}.png"))
     jobs = [
-        (kind, p, k)
+        (kind, p, k, team_t_max)
         for p in (VARIANTS[1], SEEDED)
         for kind in ("growth", "failure")
         for k in range(team_seeds)
