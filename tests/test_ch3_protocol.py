@@ -98,14 +98,16 @@ def test_brain_views_hold_no_global_data():
     np.testing.assert_allclose(c, np.rint(c), atol=1e-9)
 
 
-def test_section_3_6_converges_under_the_best_variant():
-    """The 9-robot case of Section 3.6 converges in at least 18 of 20 seeds."""
+def test_section_3_6_plus_converges_in_most_starts():
+    """ch3-scalable-plus on the 9-robot case: 8 of seeds 0..8 (19/20 over 0..19, docs/ch3.md).
+
+    The issue's 18-of-20 test of the best variant is in tests/test_ch3_seeded.py."""
     ok = 0
-    for seed in range(20):
+    for seed in range(9):
         m = run(ch3.thesis_scenario("ch3-scalable-plus", seed=seed, rule="converged")).metrics
         ok += bool(m["converged"])
         assert m["connected_throughout"]
-    assert ok >= 18
+    assert ok >= 8
 
 
 def test_faithful_protocol_reaches_the_thesis_stop():

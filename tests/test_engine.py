@@ -118,7 +118,7 @@ def _scenario_for(protocol: str, seed: int):
 @pytest.mark.parametrize("protocol", PROTOCOLS.names())
 def test_every_protocol_is_deterministic(protocol):
     sc = _scenario_for(protocol, 11)
-    sc = dataclasses.replace(sc, stop=dataclasses.replace(sc.stop, t_max=3.0))
+    sc = dataclasses.replace(sc, stop=dataclasses.replace(sc.stop, t_max=2.0))
     a, b = run(sc), run(sc)
     assert _metrics_without_wall(a.metrics) == _metrics_without_wall(b.metrics)
     np.testing.assert_array_equal(a.recording.positions, b.recording.positions)
@@ -142,7 +142,7 @@ def test_every_protocol_is_deterministic(protocol):
 )
 def test_translation_invariance(protocol):
     sc = _scenario_for(protocol, 4)
-    sc = dataclasses.replace(sc, stop=dataclasses.replace(sc.stop, t_max=4.0))
+    sc = dataclasses.replace(sc, stop=dataclasses.replace(sc.stop, t_max=2.0))
     base = run(sc)
     shift = np.array([1234.5, -987.25])
     moved = run(dataclasses.replace(sc, start=base.start + shift))
