@@ -121,6 +121,7 @@ __all__ = [
     "ScalableProtocol",
     "canonical_order",
     "lattice_hull_count",
+    "require_lattice",
 ]
 
 #: Quantum (m) of the canonical coordinates that order a reference's members.
@@ -978,6 +979,17 @@ class Ch3Options(StrictModel):
     min_interval: NonNegative = 0.0
 
 
+def require_lattice(protocol: str, lattice: Any) -> ScalableFormation:
+    """The brain context's lattice, or an input error naming ``protocol``."""
+    if not isinstance(lattice, ScalableFormation):
+        raise InputError(
+            "formation",
+            f"protocol '{protocol}' needs a scalable formation (a lattice, "
+            "Chapter 3), not a list of points",
+        )
+    return lattice
+
+
 def _samples(interval: float, dt: float) -> int:
     """Samples of ``dt`` in ``interval`` s (rounded up; 0 for no interval)."""
     return int(math.ceil(interval / float(dt) - 1e-9)) if interval > 0 else 0
@@ -994,13 +1006,7 @@ class _Ch3Base(Brain):
 
     def __init__(self, context: BrainContext, options: StrictModel | None = None) -> None:
         super().__init__(context, options)
-        lattice = context.lattice
-        if not isinstance(lattice, ScalableFormation):
-            raise InputError(
-                "formation",
-                f"protocol '{self.name}' needs a scalable formation (a lattice, "
-                "Chapter 3), not a list of points",
-            )
+        lattice = require_lattice(self.name, context.lattice)
         self.R = float(context.sensing_range)
         self.mapper = ScalableMapper(
             lattice,

@@ -75,9 +75,9 @@ from pydantic import Field
 from swarmshaper.engine.brain import Brain, BrainContext, Workspace
 from swarmshaper.engine.localview import LocalView, ViewBatch
 from swarmshaper.errors import InputError
-from swarmshaper.formations.scalable import ScalableFormation
 from swarmshaper.options import Positive, StrictModel
 from swarmshaper.protocols.base import PROTOCOLS
+from swarmshaper.protocols.ch3_scalable import require_lattice
 from swarmshaper.protocols.controllers import sum_rows
 
 __all__ = ["MemoryBank", "SeededMemory", "SeededOptions", "SeededProtocol"]
@@ -235,12 +235,7 @@ class SeededProtocol(Brain):
 
     def __init__(self, context: BrainContext, options: StrictModel | None = None) -> None:
         super().__init__(context, options)
-        lattice = context.lattice
-        if not isinstance(lattice, ScalableFormation):
-            raise InputError(
-                "formation",
-                f"protocol '{self.name}' needs a scalable formation (a lattice, Chapter 3)",
-            )
+        lattice = require_lattice(self.name, context.lattice)
         o = self.options
         self.tau = float(context.dt)
         self.R = float(context.sensing_range)
