@@ -1,7 +1,7 @@
 """``swarmshaper bench step``: the engine's step cost against the neighbour-search floor.
 
 A random formation of ``n`` points (spacing 10 m, connected under R = 20 m)
-and a team of ``n`` robots.  ``quiet`` puts every robot on its own formation
+and a team of ``n`` robots.  ``on_formation`` puts every robot on its own formation
 point, holding that point from the start (``[robots] points``), so no protocol
 triggers and the Initialisation (2.9), which is not part of a step, is
 skipped; otherwise the robots start from a random connected start and run
@@ -15,6 +15,7 @@ step, so both see the same machine load; the medians are reported.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,7 +32,7 @@ class StepBench:
 
     n: int
     protocol: str
-    quiet: bool
+    on_formation: bool
     steps: int
     us_per_robot_step: float
     floor_us_per_robot: float
@@ -42,7 +43,7 @@ class StepBench:
         return {
             "n": self.n,
             "protocol": self.protocol,
-            "quiet": self.quiet,
+            "on_formation": self.on_formation,
             "steps": self.steps,
             "us_per_robot_step": self.us_per_robot_step,
             "floor_us_per_robot": self.floor_us_per_robot,
@@ -62,10 +63,11 @@ def bench_step(
     n: int = 1000,
     protocol: str = "ch2-conflict",
     *,
-    quiet: bool = True,
+    on_formation: bool = True,
     steps: int = 50,
     seed: int = 0,
     R: float = 20.0,
+    progress: Callable[[str, float, float], None] | None = None,
 ) -> StepBench:
     """Time the engine's step for ``n`` robots under ``protocol``.
 
@@ -75,12 +77,19 @@ def bench_step(
         Team size (= formation points).
     protocol
         A registered map-point protocol.
-    quiet
-        Robots start on their points (no protocol triggers).
+    on_formation
+        Robots start on their formation points, holding them (no protocol
+        triggers, no Initialisation); else from a random connected start.
     steps
         Timed steps (after 5 warm-up steps).
     seed
         Seed of the formation, the start and the run.
+    R
+        Sensing range (m) of the formation's connectivity and of the floor.
+    progress
+        Called as ``progress(phase, done, total)``: phase ``"build"`` (0 of 1,
+        then 1 of 1: the simulation, with its Initialisation) and ``"steps"``
+        (warm-up and timed steps done).
 
     Returns
     -------
@@ -102,28 +111,33 @@ def bench_step(
         "record": {"every": 10_000},
         "limits": {"max_robots": max(n, 200_000), "max_points": max(n, 200_000)},
     }
-    if quiet:
+    if on_formation:
         data["robots"] = {"positions": (D + 1000.0).tolist(), "points": list(range(n))}
     else:
         data["robots"] = {"count": n, "region": float(np.sqrt(n) * 10.0)}
     sc = scenario_from_dict(data)
+    tell = progress or (lambda phase, done, total: None)
+    tell("build", 0, 1)
     t0 = time.perf_counter()
     sim = build_simulation(sc)
     reset_s = time.perf_counter() - t0
-    for _ in range(5):
+    tell("build", 1, 1)
+    for k in range(5):
         sim.step()
+        tell("steps", k + 1, steps + 5)
     step_t, floor_t = [], []
-    for _ in range(steps):
+    for k in range(steps):
         t0 = time.perf_counter()
         sim.step()
         step_t.append(time.perf_counter() - t0)
         floor_t.append(_floor(sim.world.positions, R))
+        tell("steps", k + 6, steps + 5)
     per_step = float(np.median(step_t))
     floor = float(np.median(floor_t))
     return StepBench(
         n=n,
         protocol=protocol,
-        quiet=quiet,
+        on_formation=on_formation,
         steps=steps,
         us_per_robot_step=per_step / n * 1e6,
         floor_us_per_robot=floor / n * 1e6,

@@ -23,9 +23,13 @@ def _fail_input(err: InputError) -> None:
 
 
 def _progress(enabled: bool):
-    """A tqdm bar per phase (robots initialised, then simulated seconds), on a terminal.
+    """A tqdm bar per phase on stderr, when ``enabled`` and stderr is a terminal.
 
-    Returns the bars' closer and the ``progress(phase, done, total)`` callback.
+    Phases ``"init"`` (robots initialised), ``"run"`` (simulated seconds),
+    ``"build"`` and ``"steps"`` (``bench step``); any other phase names a pool
+    of trials (a study's runs: trials done of all, their rate and the ETA).
+    Returns the bars' closer and the ``progress(phase, done, total)`` callback
+    (None when disabled).
     """
     if not enabled or not sys.stderr.isatty():
         return (lambda: None), None
@@ -35,20 +39,24 @@ def _progress(enabled: bool):
     units = {
         "init": ("robots initialised", "{n:.0f}/{total:.0f}"),
         "run": ("sim-s", "{n:.1f}/{total:.0f} s"),
+        "build": ("", "building the simulation"),
+        "steps": ("steps", "{n:.0f}/{total:.0f} steps"),
     }
+    trials = ("trials", "{n:.0f}/{total:.0f} trials, {rate_fmt}")
 
     def update(phase: str, done: float, total: float) -> None:
         bar = bars.get(phase)
         if bar is None:
             for other in bars.values():
                 other.close()
-            unit, fmt = units.get(phase, (phase, "{n:.0f}/{total:.0f}"))
+            bars.clear()
+            unit, fmt = units.get("steps" if phase.endswith(" steps") else phase, trials)
             bar = bars[phase] = tqdm(
                 total=total,
                 unit=unit,
                 leave=False,
-                bar_format="{desc}{l_bar}{bar}| " + fmt + " [{elapsed}<{remaining}]",
-                desc=f"{phase}: ",
+                bar_format="{l_bar}{bar}| " + fmt + " [{elapsed}<{remaining}]",
+                desc=phase,
             )
         bar.n = min(done, total)
         bar.refresh()
@@ -133,7 +141,7 @@ def simulate(
             click.echo(f"wrote {out_dir}/summary.json, recording.npz, trajectories.png{video}")
 
 
-@cli.command("plan")
+@cli.command("plan", short_help="Shortest path among disc obstacles (Chapter 6).")
 @click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
 @click.option(
     "--out",
@@ -185,7 +193,7 @@ def plan_cmd(scenario: Path, out_dir: Path | None, as_json: bool) -> None:
         click.echo(f"wrote {one_line(out_dir)}/")
 
 
-@cli.command("animate")
+@cli.command("animate", short_help="Write a GIF or MP4 video of a recording.npz.")
 @click.argument("recording", type=click.Path(path_type=Path))
 @click.option(
     "--out",
@@ -245,7 +253,7 @@ def animate_cmd(
     )
 
 
-@cli.command("replay")
+@cli.command("replay", short_help="Write a self-contained HTML replay of a recording.npz.")
 @click.argument("recording", type=click.Path(path_type=Path))
 @click.option(
     "--out",
@@ -301,7 +309,7 @@ def reproduce() -> None:
     """Regenerate a thesis chapter's simulation study."""
 
 
-@reproduce.command("ch2")
+@reproduce.command("ch2", short_help="Section 2.4: Tables 2.1-2.2, Figures 2.2-2.4.")
 @click.option(
     "--runs",
     type=click.IntRange(min=1),
@@ -315,6 +323,7 @@ def reproduce() -> None:
     type=click.Path(file_okay=False, path_type=Path),
     default=Path("out/ch2"),
     show_default=True,
+    help="Folder (created) for the tables (.md, .csv), figures (.png), GIFs and summary.json.",
 )
 @click.option(
     "--seed",
@@ -331,25 +340,34 @@ def reproduce_ch2(runs: int, out_dir: Path, seed: int, no_video: bool) -> None:
 
     try:
         check_out_dir(out_dir)
-        paths = reproduce(
-            out_dir, runs=runs, root_seed=seed, progress=sys.stderr.isatty(), video=not no_video
-        )
+        close, update = _progress(True)
+        try:
+            paths = reproduce(
+                out_dir, runs=runs, root_seed=seed, progress=update, video=not no_video
+            )
+        finally:
+            close()
     except InputError as e:
         _fail_input(e)
     for p in paths:
         click.echo(f"wrote {p}")
 
 
-@reproduce.command("ch3")
+@reproduce.command("ch3", short_help="Section 3.6: Table 3.1, Figures 3.1-3.3, growth, failure.")
 @click.option(
     "--out",
     "out_dir",
     type=click.Path(file_okay=False, path_type=Path),
     default=Path("out/ch3"),
     show_default=True,
+    help="Folder (created) for the tables (.md), figures (.png), the GIF and summary.json.",
 )
 @click.option(
-    "--runs", type=click.IntRange(1, 1000), default=9, show_default=True, help="Table 3.1 runs."
+    "--runs",
+    type=click.IntRange(1, 1000),
+    default=9,
+    show_default=True,
+    help="Runs of each variant for Table 3.1 (seeds 0..RUNS-1).",
 )
 @click.option(
     "--seeds",
@@ -363,7 +381,7 @@ def reproduce_ch2(runs: int, out_dir: Path, seed: int, no_video: bool) -> None:
     type=click.IntRange(1, 10_000),
     default=50,
     show_default=True,
-    help="Seeds of the growth and of the failure run.",
+    help="Seeds of the growth and of the failure runs, per variant.",
 )
 @click.option("--no-video", is_flag=True, help="Skip the short GIFs of the study's runs.")
 def reproduce_ch3(out_dir: Path, runs: int, seeds: int, team_seeds: int, no_video: bool) -> None:
@@ -375,14 +393,18 @@ def reproduce_ch3(out_dir: Path, runs: int, seeds: int, team_seeds: int, no_vide
         check_out_dir(out_dir)
     except InputError as e:
         _fail_input(e)
-    paths = reproduce(
-        out_dir,
-        runs=runs,
-        seeds=seeds,
-        team_seeds=team_seeds,
-        progress=sys.stderr.isatty(),
-        video=not no_video,
-    )
+    close, update = _progress(True)
+    try:
+        paths = reproduce(
+            out_dir,
+            runs=runs,
+            seeds=seeds,
+            team_seeds=team_seeds,
+            progress=update,
+            video=not no_video,
+        )
+    finally:
+        close()
     for p in paths:
         click.echo(f"wrote {p}")
 
@@ -394,8 +416,15 @@ def reproduce_ch3(out_dir: Path, runs: int, seeds: int, team_seeds: int, no_vide
     type=click.Path(file_okay=False, path_type=Path),
     default=Path("out/ch4"),
     show_default=True,
+    help="Folder (created) for the figures (.png), GIFs and summary files.",
 )
-@click.option("--sweep-seeds", type=click.IntRange(min=1), default=3, show_default=True)
+@click.option(
+    "--sweep-seeds",
+    type=click.IntRange(min=1),
+    default=3,
+    show_default=True,
+    help="Seeds per activation probability of the Figure 4.7 sweep.",
+)
 @click.option(
     "--random-runs",
     type=click.IntRange(min=0),
@@ -413,21 +442,25 @@ def reproduce_ch4(out_dir: Path, sweep_seeds: int, random_runs: int, no_video: b
         check_out_dir(out_dir)
     except InputError as e:
         _fail_input(e)
-    tty = sys.stderr.isatty()
-    paths = reproduce(out_dir, sweep_seeds=sweep_seeds, progress=tty, video=not no_video)
-    if random_runs:
-        paths += random_study(out_dir, runs=random_runs, progress=tty)
+    close, update = _progress(True)
+    try:
+        paths = reproduce(out_dir, sweep_seeds=sweep_seeds, progress=update, video=not no_video)
+        if random_runs:
+            paths += random_study(out_dir, runs=random_runs, progress=update)
+    finally:
+        close()
     for p in paths:
         click.echo(f"wrote {p}")
 
 
-@reproduce.command("ch5")
+@reproduce.command("ch5", short_help="Section 5.7: Scenarios 1-3, avoidance methods, escort.")
 @click.option(
     "--out",
     "out_dir",
     type=click.Path(file_okay=False, path_type=Path),
     default=Path("out/ch5"),
     show_default=True,
+    help="Folder (created) for the figures (.png), the avoidance table, GIFs and summary.json.",
 )
 @click.option(
     "--seeds",
@@ -446,17 +479,23 @@ def reproduce_ch5(out_dir: Path, seeds: int, no_video: bool) -> None:
         check_out_dir(out_dir)
     except InputError as e:
         _fail_input(e)
-    for p in reproduce(out_dir, seeds=seeds, progress=sys.stderr.isatty(), video=not no_video):
+    close, update = _progress(True)
+    try:
+        paths = reproduce(out_dir, seeds=seeds, progress=update, video=not no_video)
+    finally:
+        close()
+    for p in paths:
         click.echo(f"wrote {p}")
 
 
-@reproduce.command("ch6")
+@reproduce.command("ch6", short_help="Chapter 6: filtering, clusters, optimal path, following.")
 @click.option(
     "--out",
     "out_dir",
     type=click.Path(file_okay=False, path_type=Path),
     default=Path("out/ch6"),
     show_default=True,
+    help="Folder (created) for the figures (.png), the GIF and summary.md/.json.",
 )
 @click.option("--no-video", is_flag=True, help="Skip the short GIF of the following run.")
 def reproduce_ch6(out_dir: Path, no_video: bool) -> None:
@@ -468,7 +507,12 @@ def reproduce_ch6(out_dir: Path, no_video: bool) -> None:
         check_out_dir(out_dir)
     except InputError as e:
         _fail_input(e)
-    for p in reproduce(out_dir, video=not no_video):
+    close, update = _progress(True)
+    try:
+        paths = reproduce(out_dir, video=not no_video, progress=update)
+    finally:
+        close()
+    for p in paths:
         click.echo(f"wrote {p}")
 
 
@@ -477,33 +521,61 @@ def bench() -> None:
     """Measure the engine on this machine."""
 
 
-@bench.command("step")
+@bench.command("step", short_help="Time one engine step against the neighbour-search floor.")
 @click.option(
-    "--n", "n", type=click.IntRange(min=2, max=1_000_000), default=1000, show_default=True
+    "--n",
+    "n",
+    type=click.IntRange(min=2, max=1_000_000),
+    default=1000,
+    show_default=True,
+    help="Team size (robots = formation points).",
 )
-@click.option("--protocol", default="ch2-conflict", show_default=True)
 @click.option(
-    "--quiet",
+    "--protocol",
+    default="ch2-conflict",
+    show_default=True,
+    help="A registered map-point protocol (docs/scenarios.md).",
+)
+@click.option(
+    "--on-formation",
     is_flag=True,
-    help="Robots start on their points holding them (no protocol triggers, no Initialisation).",
+    help="Robots start on their formation points, holding them (no protocol triggers, "
+    "no Initialisation) [default: a random connected start].",
 )
-@click.option("--steps", type=click.IntRange(min=1, max=100_000), default=50, show_default=True)
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option(
+    "--steps",
+    type=click.IntRange(min=1, max=100_000),
+    default=50,
+    show_default=True,
+    help="Timed steps (after 5 warm-up steps).",
+)
+@click.option(
+    "--seed",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Seed of the formation, the start and the run.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print exactly one JSON object on stdout.")
 def bench_step_cmd(
-    n: int, protocol: str, quiet: bool, steps: int, seed: int, as_json: bool
+    n: int, protocol: str, on_formation: bool, steps: int, seed: int, as_json: bool
 ) -> None:
     """Time one engine step against the bare KD-tree neighbour search (the floor)."""
     from swarmshaper.bench import bench_step
     from swarmshaper.protocols import PROTOCOLS
 
+    close, update = _progress(not as_json)
     try:
         cls = PROTOCOLS.get(protocol)
         if cls.claims != "map point" or cls.omniscient:
             raise InputError("--protocol", f"'{protocol}' is not a map-point protocol")
-        res = bench_step(n, protocol, quiet=quiet, steps=steps, seed=seed)
+        res = bench_step(
+            n, protocol, on_formation=on_formation, steps=steps, seed=seed, progress=update
+        )
     except InputError as e:
         _fail_input(e)
+    finally:
+        close()
     if as_json:
         d = res.as_json()
         click.echo(
@@ -516,7 +588,7 @@ def bench_step_cmd(
         )
         return
     click.echo(
-        f"n={res.n} {res.protocol}{' (quiet)' if res.quiet else ''}: "
+        f"n={res.n} {res.protocol}{' (on formation)' if res.on_formation else ''}: "
         f"{res.us_per_robot_step:.3f} us per robot-step; neighbour-search floor "
         f"{res.floor_us_per_robot:.3f} us per robot; ratio {res.ratio:.2f}"
     )

@@ -10,7 +10,11 @@ from typing import Any, TypeVar
 
 J = TypeVar("J")
 
-__all__ = ["run_parallel", "save_figure", "save_video"]
+__all__ = ["Progress", "report", "run_parallel", "save_figure", "save_video"]
+
+
+#: ``progress(phase, done, total)``: the callback a study reports its trials to
+Progress = Callable[[str, float, float], None]
 
 
 def run_parallel(
@@ -18,29 +22,60 @@ def run_parallel(
     jobs: Sequence[J],
     *,
     workers: int | None = None,
-    progress: bool = False,
+    progress: bool | Progress | None = False,
     chunksize: int = 1,
+    label: str = "trials",
 ) -> list[Any]:
     """``[fn(job) for job in jobs]`` in worker processes, results in job order.
 
-    ``workers`` defaults to the number of CPUs, at most 4; ``progress`` shows a
-    tqdm bar over the jobs.
+    Parameters
+    ----------
+    fn
+        A picklable function of one job.
+    jobs
+        The jobs (trials).
+    workers
+        Worker processes; default the number of CPUs, at most 4.
+    progress
+        A callback, called as ``progress(label, done, len(jobs))`` before the
+        first trial ends and after each one; or ``True`` for a tqdm bar of its
+        own on stderr; or ``False``/None for nothing.
+    chunksize
+        Jobs sent to a worker at a time.
+    label
+        The phase name given to ``progress`` (which pool of trials this is).
+
+    Returns
+    -------
+    list
+        ``fn(job)`` of each job, in job order.
     """
     workers = workers or min(4, os.cpu_count() or 1)
     bar = None
-    if progress:
+    tell = progress if callable(progress) else None
+    if progress is True:
         from tqdm import tqdm
 
         bar = tqdm(total=len(jobs), unit="run", leave=False)
     out: list[Any] = []
+    if tell is not None:
+        tell(label, 0, len(jobs))
     with ProcessPoolExecutor(max_workers=workers) as pool:
         for r in pool.map(fn, jobs, chunksize=chunksize):
             out.append(r)
             if bar is not None:
                 bar.update()
+            if tell is not None:
+                tell(label, len(out), len(jobs))
     if bar is not None:
         bar.close()
     return out
+
+
+def report(progress: bool | Progress | None, label: str, done: float, total: float) -> None:
+    """Tell a study's ``progress`` callback (if it is one) of a step done."""
+    if callable(progress):
+        progress(label, done, total)
 
 
 def save_figure(fig: Any, path: Path) -> Path:

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmshaper.experiments._common import run_parallel, save_figure, save_video
+from swarmshaper.experiments._common import Progress, run_parallel, save_figure, save_video
 from swarmshaper.runner import run
 from swarmshaper.scenario import Scenario, scenario_from_dict
 
@@ -186,7 +186,7 @@ def reproduce(
     *,
     runs: int = 100,
     root_seed: int = 0,
-    progress: bool = False,
+    progress: bool | Progress | None = False,
     workers: int | None = None,
     video: bool = True,
 ) -> list[Path]:
@@ -202,7 +202,8 @@ def reproduce(
     root_seed
         Root of the run seeds.
     progress
-        Show a progress bar.
+        ``True`` for a progress bar, or a ``progress(phase, done, total)``
+        callback told of the trials done (see ``run_parallel``).
     workers
         Worker processes (default: the number of CPUs, at most 4).
 
@@ -215,7 +216,9 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     seeds = run_seeds(root_seed, runs)
     jobs = [(p, s) for p in VARIANTS for s in seeds]
-    results = run_parallel(_one, jobs, workers=workers, progress=progress, chunksize=4)
+    results = run_parallel(
+        _one, jobs, workers=workers, progress=progress, chunksize=4, label="Tables 2.1-2.2 runs"
+    )
     by: dict[str, list[dict[str, Any]]] = {p: [] for p in VARIANTS}
     for r in results:
         by[r["protocol"]].append(r)

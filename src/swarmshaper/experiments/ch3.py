@@ -21,11 +21,14 @@ import dataclasses
 import json
 import math
 from importlib import resources
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from swarmshaper.scenario import Scenario, scenario_from_dict
+
+if TYPE_CHECKING:
+    from swarmshaper.experiments._common import Progress
 
 __all__ = [
     "THESIS",
@@ -332,7 +335,7 @@ def reproduce(
     seeds: int = 20,
     team_seeds: int = 50,
     t_max: float = 30.0,
-    progress: bool = False,
+    progress: bool | Progress | None = False,
     workers: int | None = None,
     video: bool = True,
     team_t_max: float | None = None,
@@ -373,7 +376,9 @@ def reproduce(
         for p in VARIANTS
         for k in range(runs)
     ]
-    table = run_parallel(_thesis_one, jobs, workers=workers, progress=progress)
+    table = run_parallel(
+        _thesis_one, jobs, workers=workers, progress=progress, label="Table 3.1 runs"
+    )
     first = next(r for r in table if r["protocol"] == VARIANTS[0] and r["seed"] == 0)
     rec = first["_recording"]
     for r in table:
@@ -464,7 +469,9 @@ def reproduce(
 
     # success of the 9-robot case under the converged rule
     jobs = [(p, k, "converged", t_max, 0) for p in (*VARIANTS, SEEDED) for k in range(seeds)]
-    success = run_parallel(_thesis_one, jobs, workers=workers, progress=progress)
+    success = run_parallel(
+        _thesis_one, jobs, workers=workers, progress=progress, label="9-robot starts"
+    )
     md = [
         f"# The 9-robot case of Section 3.6: {seeds} random starts per variant",
         "",
@@ -508,7 +515,9 @@ def reproduce(
         for kind in ("growth", "failure")
         for k in range(team_seeds)
     ]
-    teams = run_parallel(_team_one, jobs, workers=workers, progress=progress)
+    teams = run_parallel(
+        _team_one, jobs, workers=workers, progress=progress, label="growth/failure seeds"
+    )
     md = [
         f"# Robots joining and leaving: {team_seeds} seeds each, {VARIANTS[1]} and {SEEDED}",
         "",

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmshaper.experiments._common import run_parallel, save_figure, save_video
+from swarmshaper.experiments._common import Progress, run_parallel, save_figure, save_video
 from swarmshaper.runner import run
 from swarmshaper.scenario import Scenario, scenario_from_dict
 
@@ -246,7 +246,7 @@ def reproduce(
     sweep_probabilities: tuple[float, ...] = (0.02, 0.04, 0.06, 0.1, 0.2, 0.3, 0.5),
     sweep_seeds: int = 3,
     sweep_t_max: float = 60.0,
-    progress: bool = False,
+    progress: bool | Progress | None = False,
     workers: int | None = None,
     video: bool = True,
 ) -> list[Path]:
@@ -258,7 +258,9 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     jobs = [(k, p, None, 0, t_max) for k in (1, 2) for p in VARIANTS]
-    done = run_parallel(_one_with_recording, jobs, workers=workers, progress=progress)
+    done = run_parallel(
+        _one_with_recording, jobs, workers=workers, progress=progress, label="team runs"
+    )
     teams = [row for row, _ in done]
     recordings = {(row["team"], row["protocol"]): rec for row, rec in done}
     keys = list(teams[0])
@@ -351,7 +353,7 @@ def reproduce(
         for a in sweep_probabilities
         for s in range(sweep_seeds)
     ]
-    sweep = run_parallel(_one, jobs, workers=workers, progress=progress)
+    sweep = run_parallel(_one, jobs, workers=workers, progress=progress, label="Figure 4.7 sweep")
     with open(out / "sweep.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(sweep[0]))
         w.writeheader()
@@ -448,7 +450,7 @@ def random_study(
     faithful_sizes: tuple[int, ...] = (8,),
     t_max: float = 60.0,
     root_seed: int = 0,
-    progress: bool = False,
+    progress: bool | Progress | None = False,
     workers: int | None = None,
 ) -> list[Path]:
     """Random arbitrary formations of several sizes: success, path ratio, time.
@@ -470,7 +472,9 @@ def random_study(
         for s in seeds
         if p == "ch4-arbitrary-plus" or n in faithful_sizes
     ]
-    rows = run_parallel(_one_random, jobs, workers=workers, progress=progress)
+    rows = run_parallel(
+        _one_random, jobs, workers=workers, progress=progress, label="random formations"
+    )
     with open(out / "random.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmshaper.experiments._common import run_parallel, save_figure, save_video
+from swarmshaper.experiments._common import Progress, run_parallel, save_figure, save_video
 
 __all__ = ["METHODS", "TEAMS", "avoidance_table", "reproduce", "team_scenario"]
 
@@ -94,11 +94,13 @@ def avoidance_table(
     methods: tuple[str, ...] = tuple(METHODS),
     *,
     workers: int | None = None,
-    progress: bool = False,
+    progress: bool | Progress | None = False,
 ) -> list[dict[str, Any]]:
     """One row per team and avoidance method over seeds ``0..seeds-1``."""
     jobs = [(t, m, s) for t in TEAMS for m in methods for s in range(seeds)]
-    runs = run_parallel(_metrics, jobs, workers=workers, progress=progress)
+    runs = run_parallel(
+        _metrics, jobs, workers=workers, progress=progress, label="avoidance table runs"
+    )
     rows = []
     for t in TEAMS:
         for meth in methods:
@@ -232,7 +234,7 @@ def reproduce(
     *,
     seeds: int = 20,
     methods: tuple[str, ...] = tuple(METHODS),
-    progress: bool = False,
+    progress: bool | Progress | None = False,
     workers: int | None = None,
     escort_run: bool = True,
     video: bool = True,

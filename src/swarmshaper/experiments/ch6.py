@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmshaper.experiments._common import save_figure, save_video
+from swarmshaper.experiments._common import Progress, report, save_figure, save_video
 from swarmshaper.planning.api import plan
 from swarmshaper.planning.clusters import identify_clusters
 from swarmshaper.planning.discs import filter_discs, union_area
@@ -38,6 +38,10 @@ THESIS = json.loads(
 )
 
 
+#: the phase name of :func:`reproduce`'s progress
+_STEPS = "Chapter 6 steps"
+
+
 def _scene(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     s = SCENES[name]
     return (
@@ -47,9 +51,27 @@ def _scene(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     )
 
 
-def reproduce(out_dir: str | Path, *, video: bool = True) -> list[Path]:
+def reproduce(
+    out_dir: str | Path, *, video: bool = True, progress: Progress | None = None
+) -> list[Path]:
     """Run the Chapter 6 examples and write their figures and summary (with
-    ``video``, also ``fig_6_16_6_18_following.gif``, the path-following run)."""
+    ``video``, also ``fig_6_16_6_18_following.gif``, the path-following run).
+
+    Parameters
+    ----------
+    out_dir
+        Output folder (created).
+    video
+        Also write the GIF of the path-following run.
+    progress
+        Called as ``progress("Chapter 6 steps", done, 3)`` after each of the
+        three examples (filtering, clusters and path, following).
+
+    Returns
+    -------
+    list[Path]
+        The files written.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -67,6 +89,7 @@ def reproduce(out_dir: str | Path, *, video: bool = True) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     summary: dict[str, Any] = {}
+    report(progress, _STEPS, 0, 3)
 
     # Section 6.2: filtering (Figures 6.6-6.7)
     discs, start, goal = _scene("filtering_15")
@@ -92,6 +115,7 @@ def reproduce(out_dir: str | Path, *, video: bool = True) -> list[Path]:
         f"Figure 6.7 analogue: {len(f.removed)} invalid (dashed) removed, {len(f.kept)} kept"
     )
     written.append(save_figure(fig, out / "fig_6_6_6_7_filtering.png"))
+    report(progress, _STEPS, 1, 3)
 
     # Sections 6.3-6.4: clusters and the optimal path (Figures 6.13-6.15)
     discs, start, goal = _scene("clusters_11")
@@ -117,6 +141,7 @@ def reproduce(out_dir: str | Path, *, video: bool = True) -> list[Path]:
         f"{res.length:.3f} m ({res.n_segments} segments, {res.n_arcs} arcs)"
     )
     written.append(save_figure(fig, out / "fig_6_13_6_15_clusters_path.png"))
+    report(progress, _STEPS, 2, 3)
 
     # Section 6.5: path following (Figures 6.16-6.19)
     # the robot's body (radius R) must clear the discs: plan with that clearance
@@ -148,6 +173,7 @@ def reproduce(out_dir: str | Path, *, video: bool = True) -> list[Path]:
     plot_wheel_speeds(fr, ax=ax)
     ax.set_title("Figure 6.19 analogue: wheel speeds")
     written.append(save_figure(fig, out / "fig_6_19_wheel_speeds.png"))
+    report(progress, _STEPS, 3, 3)
 
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     written.append(out / "summary.json")

@@ -18,12 +18,12 @@ def _fail(err: InputError) -> None:
     sys.exit(2)
 
 
-@click.group()
+@click.group(short_help="The lab bridge: camera poses, live and emulated runs, markers.")
 def lab() -> None:
-    """The lab bridge: overhead-camera poses (docs/lab.md)."""
+    """The lab bridge: overhead-camera poses, the live loop, an emulator (docs/lab.md)."""
 
 
-@lab.command("poses")
+@lab.command("poses", short_help="Extract robot poses from camera frames or a video.")
 @click.argument("frames_source", metavar="FRAMES")
 @click.option(
     "--lab",
@@ -61,7 +61,7 @@ def poses(frames_source: str, lab_file: Path, as_json: bool, save_calibration: P
         _fail(e)
 
 
-@lab.command("run")
+@lab.command("run", short_help="Run the lab loop: camera, poses, controller, UDP wheels.")
 @click.argument("lab_file", metavar="LAB", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--emulate", is_flag=True, help="Emulated robots and camera on loopback.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON summary when the run ends.")
@@ -123,7 +123,7 @@ def run_cmd(lab_file: Path, emulate: bool, as_json: bool, out_dir: Path | None) 
         sys.exit(130)
 
 
-@lab.command("emulate")
+@lab.command("emulate", short_help="Serve an emulated lab: UDP robots, an MJPEG camera.")
 @click.argument("lab_file", metavar="LAB", type=click.Path(dir_okay=False, path_type=Path))
 @click.option(
     "--port",
@@ -201,7 +201,7 @@ def _url_port(source) -> int | None:
         return None
 
 
-@lab.command("markers")
+@lab.command("markers", short_help="Write a printable sheet of the ArUco markers.")
 @click.option(
     "--lab",
     "lab_file",
@@ -209,8 +209,20 @@ def _url_port(source) -> int | None:
     required=True,
     help="LAB.toml: its dictionary, marker size and calibration references.",
 )
-@click.option("--robots", type=click.IntRange(1, 1000), default=8, show_default=True)
-@click.option("--dpi", type=click.IntRange(72, 1200), default=300, show_default=True)
+@click.option(
+    "--robots",
+    type=click.IntRange(1, 1000),
+    default=8,
+    show_default=True,
+    help="Robot markers on the sheet (ids 1..N), besides the references.",
+)
+@click.option(
+    "--dpi",
+    type=click.IntRange(72, 1200),
+    default=300,
+    show_default=True,
+    help="Print resolution of the sheet (dots per inch).",
+)
 @click.option(
     "--out",
     type=click.Path(dir_okay=False, path_type=Path),
