@@ -40,7 +40,7 @@ def patch(rows: int = 3, cols: int = 4, offset=(123.4, -56.7)) -> np.ndarray:
 
 
 def sim_for(x, *, brain=None, stop=None, **kw) -> Simulation:
-    ctx = BrainContext(sensing_range=15.0, dt=0.1, lattice=TRI)
+    ctx = BrainContext(sensing_range=15.0, dt=0.1, objective=TRI)
     return Simulation(
         x,
         brain or Still(ctx),
@@ -110,7 +110,7 @@ def test_recovery_after_a_leave():
 
 
 def test_thesis_ch3_stop_rule_reads_the_reported_edges():
-    ctx = BrainContext(sensing_range=15.0, dt=0.1, lattice=TRI)
+    ctx = BrainContext(sensing_range=15.0, dt=0.1, objective=TRI)
     stop = StopParams(rule="thesis-ch3", t_max=5.0, edge_threshold=0.1)
     # sqrt(0.04) / 3 = 0.067 < 0.1: stops at once
     sim = sim_for(patch(), brain=Still(ctx, {"edge_sq_sum": 0.04, "neighbour_count": 3}), stop=stop)

@@ -98,7 +98,7 @@ def test_shared_site_one_of_the_pair_leaves(lattice, rule):
 def test_options_defaults_and_off(lattice):
     opts = PlusOptions()
     assert opts.grain == "majority" and opts.trigger == "neighbours-changed"
-    ctx = BrainContext(sensing_range=21.0, dt=0.01, lattice=lattice)
+    ctx = BrainContext(sensing_range=21.0, dt=0.01, objective=lattice)
     assert ScalablePlusProtocol(ctx, PlusOptions(grain="off")).grain is None
     assert ScalablePlusProtocol(ctx, opts).grain is not None
 

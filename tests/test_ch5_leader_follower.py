@@ -120,7 +120,7 @@ def _batch(rows):
 
 
 def _brain():
-    ctx = BrainContext(sensing_range=20.0, dt=0.05, corners=CornerFormation(4.0), wheel_base=1.0)
+    ctx = BrainContext(sensing_range=20.0, dt=0.05, objective=CornerFormation(4.0), wheel_base=1.0)
     return LeaderFollower(ctx)
 
 

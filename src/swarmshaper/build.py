@@ -115,9 +115,9 @@ def make_brain(scenario: Scenario) -> Brain:
         sensing_range=scenario.sensing.range,
         control_range=scenario.control_range,
         dt=dynamics.step_period(scenario.engine.dt),
-        formation=scenario.formation,
-        lattice=scenario.lattice,
-        corners=scenario.corners,
+        objective=scenario.corners if scenario.corners is not None else (
+            scenario.lattice if scenario.lattice is not None else scenario.formation
+        ),
         radius=scenario.robot_radius,
         wheel_base=getattr(dynamics.options, "wheel_base", None),
     )

@@ -45,17 +45,15 @@ class BrainContext:
         r (m), the control range of Chapter 2 (unused elsewhere).
     dt
         The step (s) a command is held for.
-    formation
-        ``(m, 2)`` the objective map D stored by every robot (map-point
-        brains), or ``(0, 2)``.
-    lattice
-        The scalable objective formation of Chapter 3 (a
-        :class:`~swarmshaper.formations.scalable.ScalableFormation`: its
-        Upsilon, Pi and Delta-Upsilon, which every robot stores), or None.
-    corners
-        The leader-cornering objective of Chapter 5 (a
-        :class:`~swarmshaper.protocols.ch5_desired.CornerFormation`: corner
-        range and desired-position form), or None.
+    objective
+        What every robot stores of the run's objective, as its objective
+        module hands it (:mod:`swarmshaper.objectives`): the ``(m, 2)`` map D
+        (``map``, Chapters 2 and 4), the
+        :class:`~swarmshaper.formations.scalable.ScalableFormation` (``lattice``,
+        Chapter 3: its Upsilon, Pi and Delta-Upsilon), the
+        :class:`~swarmshaper.protocols.ch5_desired.CornerFormation` (``corners``,
+        Chapter 5: corner range and desired-position form), or None (``goal``:
+        a follower's path is its own memory).
     radius
         The robot's own body radius (m), 0 for points.
     wheel_base
@@ -65,9 +63,7 @@ class BrainContext:
     sensing_range: float
     control_range: float = 0.0
     dt: float = 0.01
-    formation: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
-    lattice: Any = None
-    corners: Any = None
+    objective: Any = None
     radius: float = 0.0
     wheel_base: float | None = None
 

@@ -51,14 +51,16 @@ class Ch2Options(StrictModel):
 
 
 class MapPointBrain(Brain):
-    """A brain whose claim is a point of the objective map ``context.formation``."""
+    """A brain whose claim is a point of the objective map ``context.objective`` (``(m, 2)``)."""
 
     claims: ClassVar[str | None] = "map point"
     objective: ClassVar[str] = "map"
 
     def __init__(self, context: BrainContext, options: StrictModel | None = None) -> None:
         super().__init__(context, options)
-        self.D = np.asarray(context.formation, dtype=float)
+        self.D = np.asarray(
+            np.empty((0, 2)) if context.objective is None else context.objective, dtype=float
+        ).reshape(-1, 2)
 
     @classmethod
     def build(
@@ -75,7 +77,7 @@ class MapPointBrain(Brain):
             sensing_range=float(sensing_range),
             control_range=float(control_range),
             dt=float(dt),
-            formation=np.asarray(formation, dtype=float),
+            objective=np.asarray(formation, dtype=float),
         )
         return cls(ctx, validate_options(cls.Options, options, "protocol_options"))
 

@@ -1006,7 +1006,7 @@ class _Ch3Base(Brain):
 
     def __init__(self, context: BrainContext, options: StrictModel | None = None) -> None:
         super().__init__(context, options)
-        lattice = require_lattice(self.name, context.lattice)
+        lattice = require_lattice(self.name, context.objective)
         self.R = float(context.sensing_range)
         self.mapper = ScalableMapper(
             lattice,
@@ -1222,7 +1222,7 @@ class ScalablePlusProtocol(_Ch3Base):
         super().__init__(context, options)
         self.grain = (
             GrainRule(
-                context.lattice,
+                context.objective,
                 float(self.options.grain_tolerance),
                 float(self.options.site_weight),
                 float(self.options.phase_width),

@@ -235,7 +235,7 @@ class SeededProtocol(Brain):
 
     def __init__(self, context: BrainContext, options: StrictModel | None = None) -> None:
         super().__init__(context, options)
-        lattice = require_lattice(self.name, context.lattice)
+        lattice = require_lattice(self.name, context.objective)
         o = self.options
         self.tau = float(context.dt)
         self.R = float(context.sensing_range)

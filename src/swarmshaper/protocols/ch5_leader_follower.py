@@ -166,11 +166,11 @@ class LeaderFollower(Brain):
 
     def __init__(self, context: BrainContext, options: Ch5Options | None = None) -> None:
         super().__init__(context, options)
-        if not isinstance(context.corners, CornerFormation):
-            raise ValueError("ch5-leader-follower needs context.corners (a CornerFormation)")
+        if not isinstance(context.objective, CornerFormation):
+            raise ValueError("ch5-leader-follower needs context.objective (a CornerFormation)")
         if context.wheel_base is None:
             raise ValueError("ch5-leader-follower needs context.wheel_base (two-wheeled robots)")
-        self.corners: CornerFormation = context.corners
+        self.corners: CornerFormation = context.objective
 
     def init_memory(self, view: LocalView) -> FollowerMemory:
         return FollowerMemory()

@@ -11,7 +11,7 @@ may declare stages it always needs (``default_safety``), which run first.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -32,8 +32,10 @@ class SafetyContext:
         R (m).
     dt
         Step (s).
-    formation
-        ``(m, 2)`` the objective map (map-point brains), or ``(0, 2)``.
+    objective
+        What the robots store of the objective (as in
+        :class:`~swarmshaper.engine.brain.BrainContext`): the ``(m, 2)`` map
+        for map-point brains, whose ``anchor-guard`` reads it.
     radius
         The robots' body radius (m), 0 for points.
     wheel_base
@@ -44,7 +46,7 @@ class SafetyContext:
 
     sensing_range: float
     dt: float
-    formation: np.ndarray
+    objective: Any = None
     radius: float = 0.0
     wheel_base: float | None = None
     max_wheel_speed: float | None = None

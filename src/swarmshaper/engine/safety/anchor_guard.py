@@ -33,7 +33,7 @@ class AnchorGuard(SafetyStage):
     Options = AnchorGuardOptions
 
     def apply(self, batch, command, rng):
-        D = self.context.formation
+        D = np.asarray(self.context.objective, dtype=float).reshape(-1, 2)
         R = self.context.sensing_range
         rho = float(self.options.rho)
         changed = np.zeros(batch.n, dtype=bool)
