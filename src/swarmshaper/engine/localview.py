@@ -10,16 +10,29 @@ that declare the ``localisation`` sensor (Chapter 6's path follower).
 
 :class:`ViewBatch` stacks every robot's view (CSR, grouped by observer) so that
 controllers can be vectorised; each row of it is one robot's view and nothing
-more.
+more.  The optional sensors' arrays ride along in ``ViewBatch.extra``, each
+with its declared :class:`Layout` (one row per sensing link, one row per
+robot, or a run of rows per robot), so that the batch can be cut into teams
+without knowing the sensors.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["LocalView", "LocalisedView", "ViewBatch"]
+__all__ = [
+    "OFFSETS",
+    "PER_LINK",
+    "PER_ROBOT",
+    "Layout",
+    "LocalView",
+    "LocalisedView",
+    "ViewBatch",
+    "registered_layouts",
+]
 
 _EMPTY2 = np.empty((0, 2))
 _EMPTY2.setflags(write=False)
@@ -126,6 +139,52 @@ class LocalisedView(LocalView):
     pose: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
+@dataclass(frozen=True, slots=True)
+class Layout:
+    """How an optional sensor's array is laid out on the stacked views.
+
+    Attributes
+    ----------
+    kind
+        ``"link"``: ``(E, ...)``, one row per sensing link, aligned with
+        ``ViewBatch.displacements``; ``"robot"``: ``(n, ...)``, one row per
+        robot; ``"offsets"``: ``(n + 1,)`` CSR offsets of ragged arrays;
+        ``"ragged"``: robot i's rows are ``a[o[i]:o[i + 1]]``, ``o`` being the
+        array named by :attr:`offsets`.
+    offsets
+        For ``"ragged"`` only: the name of its offsets array.
+    """
+
+    kind: str
+    offsets: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("link", "robot", "offsets", "ragged"):
+            raise ValueError(f"unknown layout kind '{self.kind}'")
+        if (self.kind == "ragged") != (self.offsets is not None):
+            raise ValueError("a ragged layout, and only it, names its offsets array")
+
+    @classmethod
+    def ragged(cls, offsets: str) -> Layout:
+        """Robot i's rows are ``o[i]:o[i + 1]``, ``o`` the array named ``offsets``."""
+        return cls("ragged", offsets)
+
+
+#: one row per sensing link, aligned with the neighbours' displacements
+PER_LINK = Layout("link")
+#: one row per robot
+PER_ROBOT = Layout("robot")
+#: ``(n + 1,)`` CSR offsets of one or more ragged arrays
+OFFSETS = Layout("offsets")
+
+
+def registered_layouts() -> dict[str, Layout]:
+    """The layout of every array the registered sensors provide, by name."""
+    from swarmshaper.engine.sensors import SENSORS
+
+    return {k: v for name in SENSORS for k, v in SENSORS.get(name).provides.items()}
+
+
 class ViewBatch:
     """All robots' local views of one step, stacked by observer.
 
@@ -149,7 +208,13 @@ class ViewBatch:
         ``(n,)`` and ``(n, 2)`` proprioception, or None.
     extra
         Optional sensors' arrays: ``leader_offsets``/``leaders``,
-        ``border_offsets``/``borders``, ``pose``, ``motion`` ``(E, 2)``.
+        ``border_offsets``/``borders``, ``pose``, ``motion`` ``(E, 2)``, and
+        any other sensor's.
+    layout
+        The :class:`Layout` of each array of ``extra``, by name (default: the
+        registered sensors' declarations,
+        :attr:`~swarmshaper.engine.sensors.Sensor.provides`); an array
+        without one is refused.
     """
 
     __slots__ = (
@@ -164,6 +229,7 @@ class ViewBatch:
         "heading",
         "wheels",
         "extra",
+        "layout",
     )
 
     def __init__(
@@ -179,6 +245,7 @@ class ViewBatch:
         heading: np.ndarray | None = None,
         wheels: np.ndarray | None = None,
         extra: dict[str, np.ndarray] | None = None,
+        layout: Mapping[str, Layout] | None = None,
     ) -> None:
         self.uid = uid
         self.offsets = offsets
@@ -193,15 +260,41 @@ class ViewBatch:
         self.heading = heading
         self.wheels = wheels
         self.extra = extra or {}
+        self.layout = registered_layouts() if layout is None else layout
+        self._check_extra()
+
+    def _check_extra(self) -> None:
+        """Every optional array has a layout, and the rows that layout needs."""
+        n = self.uid.shape[0]
+        rows = {"link": self.observer.shape[0], "robot": n, "offsets": n + 1}
+        for name, a in self.extra.items():
+            lay = self.layout.get(name)
+            if lay is None:
+                raise ValueError(
+                    f"the views' array '{name}' has no layout: declare it in its "
+                    "sensor's provides (or pass layout=)"
+                )
+            if lay.kind == "ragged":
+                off = self.extra.get(lay.offsets)
+                if off is None or self.layout.get(lay.offsets) != OFFSETS:
+                    raise ValueError(f"the views' array '{name}' lacks its offsets '{lay.offsets}'")
+                want = int(off[-1])
+            else:
+                want = rows[lay.kind]
+            if a.shape[0] != want:
+                raise ValueError(
+                    f"the views' array '{name}' has {a.shape[0]} rows; "
+                    f"its layout '{lay.kind}' needs {want}"
+                )
 
     @property
     def n(self) -> int:
         return int(self.offsets.shape[0] - 1)
 
     def _csr(self, name: str, i: int) -> np.ndarray:
-        off = self.extra.get(f"{name[:-1]}_offsets")
-        if off is None:
+        if name not in self.extra:
             return _EMPTY2
+        off = self.extra[self.layout[name].offsets]
         return self.extra[name][off[i] : off[i + 1]].copy()
 
     def view(self, i: int) -> LocalView:
@@ -239,35 +332,31 @@ class ViewBatch:
         return out
 
     def subset(self, rows: np.ndarray) -> ViewBatch:
-        """The views of the given rows only (for teams with one brain per role)."""
+        """The views of the given rows only (for teams with one brain per role).
+
+        Every optional sensor's array is kept, cut by its :attr:`layout`:
+        per-link arrays by the rows' links, per-robot arrays by rows, ragged
+        arrays by each row's run of rows (their offsets recomputed).
+        """
         rows = np.asarray(rows, dtype=np.intp)
-        counts = np.diff(self.offsets)[rows]
-        idx = np.concatenate(
-            [np.arange(self.offsets[r], self.offsets[r + 1]) for r in rows] or [[]]
-        ).astype(np.intp)
-        offsets = np.zeros(rows.size + 1, dtype=np.intp)
-        np.cumsum(counts, out=offsets[1:])
+        idx, offsets = _runs(self.offsets, rows)
+        runs: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         extra: dict[str, np.ndarray] = {}
-        for name in ("leaders", "borders"):
-            off = self.extra.get(f"{name[:-1]}_offsets")
-            if off is None:
-                continue
-            c = np.diff(off)[rows]
-            sub = np.concatenate([np.arange(off[r], off[r + 1]) for r in rows] or [[]]).astype(
-                np.intp
-            )
-            o2 = np.zeros(rows.size + 1, dtype=np.intp)
-            np.cumsum(c, out=o2[1:])
-            extra[f"{name[:-1]}_offsets"] = o2
-            extra[name] = self.extra[name][sub]
-        if "pose" in self.extra:
-            extra["pose"] = self.extra["pose"][rows]
-        if "motion" in self.extra:
-            extra["motion"] = self.extra["motion"][idx]
+        for name, a in self.extra.items():
+            lay = self.layout[name]
+            if lay.kind == "link":
+                extra[name] = a[idx]
+            elif lay.kind == "robot":
+                extra[name] = a[rows]
+            else:
+                off = name if lay.kind == "offsets" else lay.offsets
+                if off not in runs:
+                    runs[off] = _runs(self.extra[off], rows)
+                extra[name] = runs[off][1] if lay.kind == "offsets" else a[runs[off][0]]
         return ViewBatch(
             uid=self.uid[rows],
             offsets=offsets,
-            observer=np.repeat(np.arange(rows.size), counts),
+            observer=np.repeat(np.arange(rows.size), np.diff(offsets)),
             displacements=self.displacements[idx],
             neighbour_ids=self.neighbour_ids[idx],
             messages=self.messages[idx],
@@ -276,4 +365,16 @@ class ViewBatch:
             heading=None if self.heading is None else self.heading[rows],
             wheels=None if self.wheels is None else self.wheels[rows],
             extra=extra,
+            layout=self.layout,
         )
+
+
+def _runs(offsets: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The indices of the given rows' runs in a CSR array, and the runs' new offsets."""
+    counts = np.diff(offsets)[rows]
+    new = np.zeros(rows.size + 1, dtype=np.intp)
+    np.cumsum(counts, out=new[1:])
+    idx = np.concatenate(
+        [np.arange(offsets[r], offsets[r + 1]) for r in rows.tolist()] or [[]]
+    ).astype(np.intp)
+    return idx, new

@@ -457,6 +457,7 @@ class Simulation:
             heading=heading,
             wheels=wheels,
             extra=extra,
+            layout={k: v for s in self._sensors for k, v in s.provides.items()},
         )
         return links, batch
 

@@ -23,10 +23,12 @@ Each sensor fills its part of the stacked views; none gives a brain the world.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import ClassVar
 
 import numpy as np
 
+from swarmshaper.engine.localview import Layout
 from swarmshaper.options import NoOptions, StrictModel
 from swarmshaper.registry import Registry
 
@@ -65,13 +67,26 @@ class Sensor:
     """Base of the optional sensors.
 
     ``read`` returns a dict of arrays that the view builder stores on the
-    stacked views under the same names.
+    stacked views (:attr:`ViewBatch.extra
+    <swarmshaper.engine.localview.ViewBatch.extra>`) under the same names.
+    Each array's :class:`~swarmshaper.engine.localview.Layout` is declared in
+    :attr:`provides`, so that the views can be cut into teams (one brain per
+    role) without the engine knowing the sensor.
     """
 
     name: ClassVar[str] = ""
     Options: ClassVar[type[StrictModel]] = NoOptions
-    #: the names of the arrays :meth:`read` fills
-    provides: ClassVar[tuple[str, ...]] = ()
+    #: the arrays :meth:`read` fills, by name, each with its layout
+    #: (:data:`~swarmshaper.engine.localview.PER_LINK`, ``PER_ROBOT``,
+    #: ``OFFSETS`` or ``Layout.ragged(offsets name)``)
+    provides: ClassVar[Mapping[str, Layout]] = {}
+
+    def __init_subclass__(cls, **kw) -> None:
+        super().__init_subclass__(**kw)
+        if not isinstance(cls.provides, Mapping) or not all(
+            isinstance(v, Layout) for v in cls.provides.values()
+        ):
+            raise TypeError(f"sensor {cls.__name__}: provides maps each array's name to its Layout")
 
     def __init__(self, options: StrictModel | None = None, sensing_range: float = np.inf) -> None:
         self.options = options if options is not None else self.Options()

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from swarmshaper.engine.localview import OFFSETS, Layout
 from swarmshaper.engine.sensors import SENSORS, Sensor
 from swarmshaper.options import Positive, StrictModel
 
@@ -27,7 +28,7 @@ class BorderSensor(Sensor):
 
     name = "borders"
     Options = BorderOptions
-    provides = ("border_offsets", "borders")
+    provides = {"border_offsets": OFFSETS, "borders": Layout.ragged("border_offsets")}
 
     def read(self, ctx, rng):
         if ctx.arena is None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from swarmshaper.engine.localview import OFFSETS, Layout
 from swarmshaper.engine.sensors import SENSORS, Sensor
 from swarmshaper.engine.world import role_code
 from swarmshaper.options import NonNegative, StrictModel
@@ -22,7 +23,7 @@ class LeaderSensor(Sensor):
 
     name = "leaders"
     Options = LeaderOptions
-    provides = ("leader_offsets", "leaders")
+    provides = {"leader_offsets": OFFSETS, "leaders": Layout.ragged("leader_offsets")}
 
     def read(self, ctx, rng):
         x = ctx.positions

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from swarmshaper.engine.localview import PER_ROBOT
 from swarmshaper.engine.sensors import SENSORS, Sensor
 from swarmshaper.options import NonNegative, StrictModel
 
@@ -27,7 +28,7 @@ class Localisation(Sensor):
 
     name = "localisation"
     Options = LocalisationOptions
-    provides = ("pose",)
+    provides = {"pose": PER_ROBOT}
 
     def read(self, ctx, rng):
         n = ctx.positions.shape[0]

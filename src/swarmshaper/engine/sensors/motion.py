@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from swarmshaper.engine.keys import find_sorted
+from swarmshaper.engine.localview import PER_LINK
 from swarmshaper.engine.sensors import SENSORS, Sensor
 
 __all__ = ["MotionSensor"]
@@ -26,7 +27,7 @@ class MotionSensor(Sensor):
     """Fills ``motion`` ``(E, 2)``, aligned with the sensing links."""
 
     name = "motion"
-    provides = ("motion",)
+    provides = {"motion": PER_LINK}
 
     def __init__(self, options=None, sensing_range: float = np.inf) -> None:
         super().__init__(options, sensing_range)
