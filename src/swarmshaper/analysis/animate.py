@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from swarmshaper.analysis.colours import LEADER_RED
 from swarmshaper.engine.recorder import SCHEMA_VERSION, Recording
 from swarmshaper.errors import InputError
 
@@ -78,7 +79,6 @@ TRAIL_POINTS = 16
 FRAME_SIZE = (800, 576)
 _DPI = 100
 
-_LEADER_RED = (0.839, 0.153, 0.157, 1.0)  # tab10 red
 _ROLE_NAMES = ("robot", "leader", "follower")
 
 
@@ -332,23 +332,11 @@ def series_of(rec: Recording) -> tuple[str, np.ndarray, np.ndarray] | None:
 
 
 def uid_colors(rec: Recording) -> np.ndarray:
-    """``(U, 4)`` RGBA by uid: leaders red, the others by uid (tab10 without its red
-    for up to 9 of them, else viridis)."""
-    from matplotlib import colormaps
+    """``(U, 4)`` RGBA by uid: :func:`swarmshaper.analysis.colours.robot_colours` (the
+    colours of the run's PNG and HTML replay too)."""
+    from swarmshaper.analysis.colours import robot_colours
 
-    u = rec.n_uids
-    out = np.zeros((u, 4))
-    leader = rec.uid_role == 1
-    out[leader] = _LEADER_RED
-    others = np.flatnonzero(~leader)
-    if others.size <= 9:
-        tab = colormaps["tab10"].colors
-        palette = [tab[i] for i in range(10) if i != 3]
-        for j, uid in enumerate(others):
-            out[uid] = (*palette[j], 1.0)
-    else:
-        out[others] = colormaps["viridis"](np.linspace(0.0, 0.92, others.size))
-    return out
+    return robot_colours(rec.n_uids, rec.uid_role)
 
 
 def _label_of(uid: int, role: int, claim: int) -> str:
@@ -643,7 +631,11 @@ class _Scene:
             name, st, sv = self.series
             ins = fig.add_axes((0.775, 0.50, 0.20, 0.28))
             ins.plot(st, sv, "-", color="0.25", lw=1.0)
-            ins.set_title(name.replace("_", " "), fontsize=8)
+            from swarmshaper.analysis.plots import INTEGER_SERIES, integer_ticks, series_label
+
+            ins.set_title(series_label(name), fontsize=8)
+            if name in INTEGER_SERIES:
+                integer_ticks(ins.yaxis)
             ins.set_xlabel("t (s)", fontsize=7, labelpad=1)
             ins.tick_params(labelsize=6, pad=1)
             ins.grid(alpha=0.3)
@@ -655,7 +647,7 @@ class _Scene:
             (self.cursor_dot,) = ins.plot([], [], "o", color="tab:red", ms=3, animated=True)
         handles = []
         if (rec.uid_role == 1).any():
-            handles.append(Line2D([], [], ls="", marker="o", color=_LEADER_RED, label="leader"))
+            handles.append(Line2D([], [], ls="", marker="o", color=LEADER_RED, label="leader"))
         if (rec.uid_role != 1).any():
             name = "follower" if (rec.uid_role == 2).any() else "robot"
             c = self.colors[int(np.flatnonzero(rec.uid_role != 1)[0])]
@@ -667,7 +659,9 @@ class _Scene:
         if self.R is not None:
             handles.append(Line2D([], [], color="0.6", lw=0.8, label=f"link (R = {self.R:g} m)"))
         if left.size:
-            handles.append(Line2D([], [], ls="", marker="x", color="k", label="left"))
+            handles.append(Line2D([], [], ls="", marker="x", color="k", label="left the team"))
+        if self.labels and (rec.sample_claim >= 0).any():
+            handles.append(Line2D([], [], ls="", marker="", label="9(1): robot 9 at point 1"))
         fig.legend(handles=handles, loc="lower left", bbox_to_anchor=(0.72, 0.08), fontsize=8)
 
         # moving artists, drawn over the background in this order

@@ -130,8 +130,8 @@ def _write_table(out: Path, name: str, thesis_rows: list[dict], ours: list[dict]
     md = [
         f"# {title}",
         "",
-        "| run | thesis t_m | thesis t_s | thesis d(X(t_s)) | our t_m | our t_s |"
-        " our t_conv | our d(X(t_s)) | our outcome |",
+        "| run | thesis t_m (s) | thesis t_s (s) | thesis d(X(t_s)) | our t_m (s) | our t_s (s) |"
+        " our t_conv (s) | our d(X(t_s)) | our outcome |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     rows_csv = []
@@ -284,8 +284,9 @@ def reproduce(
     md = [
         f"# Section 2.4 statistics over {runs} random connected starts (root seed {root_seed})",
         "",
-        "| variant | success | outcomes | path ratio median [p10, p90] | t_m median | "
-        "t_s median | t_conv median [p10, p90] | remaps median | runs with memory exhausted |"
+        "| variant | success | outcomes | path ratio median [p10, p90] | t_m median (s) | "
+        "t_s median (s) | t_conv median [p10, p90] (s) | remaps median (count) | "
+        "runs with memory exhausted |"
         " Thm 2.3.3 holds |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -372,10 +373,16 @@ def _figures(
     paths.append(save_figure(fig, f))
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.5), constrained_layout=True)
     names = list(by)
+    units = {
+        "t_m": "t_m (s)",
+        "t_converged": "t_conv (s)",
+        "path_ratio": "path ratio (1 = optimal)",
+    }
     for ax, key in zip(axes, ("t_m", "t_converged", "path_ratio"), strict=True):
         data = [[r[key] for r in by[p] if r["converged"] and r[key] is not None] for p in names]
         ax.boxplot(data, tick_labels=[n.replace("ch2-", "") for n in names])
         ax.set_title(key + " (converged runs)")
+        ax.set_ylabel(units[key])
         ax.tick_params(axis="x", rotation=30)
         ax.grid(alpha=0.3)
     f = out / "fig_distributions.png"

@@ -375,7 +375,7 @@ def reproduce(
             summary.append((p, 1.0 - a, a, succ[-1], len(sel), acts[-1], times[-1]))
         axes[0].plot(xs, acts, mk, label=p)
         axes[1].plot(xs, times, mk, label=p)
-    axes[0].set_ylabel("protocol activations (mean)")
+    axes[0].set_ylabel("protocol activations (mean count)")
     axes[1].set_ylabel(f"time to formation (s; {sweep_t_max:g} = not reached)")
     for ax in axes:
         ax.set_xlabel("thesis p (= 1 - activation probability)")
