@@ -384,3 +384,26 @@ def test_browser_points_and_a_single_sample(browser, tmp_path, k):
     page.wait_for_timeout(100)
     assert errors == []
     page.close()
+
+
+@pytest.mark.parametrize("which", ["ch5", "ch3"])
+def test_browser_page_fits_1280_by_800_without_scrolling(
+    browser, ch5_recording, ch3_recording, tmp_path, which
+):
+    rec = ch5_recording if which == "ch5" else ch3_recording
+    out = replay(rec, tmp_path / f"{which}.html")
+    page = browser.new_page(viewport={"width": 1280, "height": 800}, device_scale_factor=1)
+    page.goto(out.as_uri())
+    page.wait_for_function("window.swarmshaper && window.swarmshaper.ready", timeout=30_000)
+    size = page.evaluate(
+        "[document.documentElement.scrollWidth, document.documentElement.scrollHeight]"
+    )
+    assert size[0] <= 1280 and size[1] <= 800, size
+    # nothing cut off: every part of the page lies inside the window
+    for sel in ("#title", "#bar", "#arena", "#note", "#plot"):
+        box = page.locator(sel).bounding_box()
+        if box is None:  # not shown for this recording
+            continue
+        assert box["x"] >= 0 and box["y"] >= 0, (sel, box)
+        assert box["x"] + box["width"] <= 1280 and box["y"] + box["height"] <= 800, (sel, box)
+    page.close()

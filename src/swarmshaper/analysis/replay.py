@@ -144,9 +144,10 @@ def _thin(t: np.ndarray, v: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]
 def _palette(rec: Recording) -> tuple[list[str], np.ndarray]:
     """CSS colours and the ``(U,)`` uint8 index of each uid's colour (animate's colours,
     viridis binned to at most 48 levels so that a large team draws in a few paths)."""
-    from swarmshaper.analysis.animate import uid_colors
+    from swarmshaper.analysis.colours import robot_colours
 
-    rgb = np.clip(np.round(uid_colors(rec)[:, :3] * 255), 0, 255).astype(np.int64)
+    rgb = np.clip(np.round(robot_colours(rec.n_uids, rec.uid_role)[:, :3] * 255), 0, 255)
+    rgb = rgb.astype(np.int64)
     if rgb.shape[0] == 0:
         return ["#000000"], np.zeros(0, np.uint8)
     uniq, inv = np.unique(rgb, axis=0, return_inverse=True)
@@ -253,8 +254,11 @@ def encode_data(
         st, sv = _thin(st, sv, MAX_SERIES_POINTS)
         finite = sv[np.isfinite(sv)]
         log = bool(finite.size and finite.min() > 0 and finite.max() / finite.min() > 100)
+        from swarmshaper.analysis.plots import series_label
+
         data["series"] = {
             "name": name,
+            "label": series_label(name),
             "t": _b64(st, "<f8"),
             "v": _b64(sv, "<f4"),
             "log": log,
