@@ -9,13 +9,9 @@ from swarmshaper.engine.brain import BrainContext
 from swarmshaper.engine.simulation import Simulation
 from swarmshaper.experiments.ch3 import thesis_scenario
 from swarmshaper.formations.scalable import ScalableFormation
-from swarmshaper.protocols.ch3_scalable import (
-    GrainRule,
-    PlusOptions,
-    ScalablePlusProtocol,
-    displacement_signature,
-    label_signature,
-)
+from swarmshaper.protocols.ch3_grain import GrainRule
+from swarmshaper.protocols.ch3_scalable import PlusOptions, ScalablePlusProtocol
+from swarmshaper.protocols.ch3_signatures import displacement_signature, label_signature
 
 
 @pytest.fixture(scope="module")

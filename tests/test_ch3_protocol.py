@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 from swarmshaper.engine.localview import LocalView
 from swarmshaper.experiments import ch3
 from swarmshaper.formations.scalable import ScalableFormation
-from swarmshaper.protocols.ch3_scalable import ScalableMapper
+from swarmshaper.protocols.ch3_mapper import ScalableMapper
 from swarmshaper.runner import run
 
 R = 21.0
