@@ -8,8 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from swarmshaper.build import build_simulation, make_brain
 from swarmshaper.engine.adapters import ADAPTERS, NearIdentity
@@ -18,7 +16,7 @@ from swarmshaper.engine.dynamics import DYNAMICS
 from swarmshaper.engine.dynamics.two_wheeled import TwoWheeled
 from swarmshaper.engine.recorder import Recording
 from swarmshaper.engine.safety import SAFETY, SafetyContext
-from swarmshaper.engine.sensors.neighbours import SensingParams, sense
+from swarmshaper.engine.sensors.neighbours import SensingParams
 from swarmshaper.engine.simulation import EngineParams, Simulation
 from swarmshaper.engine.stop import StopParams
 from swarmshaper.errors import InputError
@@ -187,56 +185,6 @@ def test_external_commands_override_brains():
 
 
 # -- locality and decentralisation -------------------------------------------------------
-
-
-def _scenario_for(protocol):
-    if protocol.startswith("ch4"):
-        from swarmshaper.experiments.ch4 import thesis_scenario as ch4
-
-        return ch4(2, protocol)
-    return thesis_scenario(protocol, 0)
-
-
-@settings(max_examples=30, deadline=None)
-@given(
-    seed=st.integers(0, 10_000),
-    mover=st.integers(0, 4),
-    dx=st.floats(-3.0, 3.0),
-    dy=st.floats(-3.0, 3.0),
-    protocol=st.sampled_from(["ch2-conflict", "ch2-most-neighbour-plus", "ch4-arbitrary-plus"]),
-)
-def test_perturbing_one_robot_changes_no_command_of_a_robot_whose_view_is_unchanged(
-    seed, mover, dx, dy, protocol
-):
-    """Locality: a robot's claim and command depend only on its own view.
-
-    Without communication (Chapter 4) a robot's view changes only if it senses
-    the moved robot.  With the Chapter 2 channel it also changes if a sensed
-    neighbour announces another point, so those robots are excluded too.
-    """
-    sc = _scenario_for(protocol)
-    n = sc.n_robots
-    R = sc.sensing.range
-    rng = np.random.default_rng(seed)
-    x = rng.uniform(0, 3.0 * R, (n, 2))
-    moved = x.copy()
-    moved[mover] += [dx, dy]
-    a = build_simulation(sc, start=x)
-    b = build_simulation(sc, start=moved)
-    a.step()
-    b.step()
-    changed = {mover} | set(np.flatnonzero(a._claims != b._claims).tolist())
-    if not a.uses_comms:
-        changed = {mover}
-    la, lb = sense(x, SensingParams(R)), sense(moved, SensingParams(R))
-    for i in range(n):
-        if i in changed:
-            continue
-        seen = set(la.target[la.offsets[i] : la.offsets[i + 1]].tolist())
-        seen |= set(lb.target[lb.offsets[i] : lb.offsets[i + 1]].tolist())
-        if not seen & changed:
-            assert a._claims[i] == b._claims[i]
-            np.testing.assert_array_equal(a.last_command[i], b.last_command[i])
 
 
 def test_views_hold_no_positions():

@@ -798,6 +798,12 @@ class Simulation:
         b = self._batch
         return {int(b.uid[r]): self._view_of_row(r) for r in range(b.n)}
 
+    @property
+    def brains(self) -> dict[str, Brain]:
+        """The brain each role's robots run, by role name (read-only; one brain
+        may serve several roles), for studies and tests that observe them."""
+        return {r: self._brains_by_role.get(c, self._default_brain) for c, r in enumerate(ROLES)}
+
     def resolve_labels(self) -> dict[int, dict[int, int]]:
         """For analysis only: ``{observer uid: {neighbour label: neighbour uid}}``.
 
