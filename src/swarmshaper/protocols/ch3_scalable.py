@@ -54,8 +54,8 @@ from swarmshaper.protocols.base import PROTOCOLS
 from swarmshaper.protocols.ch3_grain import GrainRule
 from swarmshaper.protocols.ch3_mapper import ScalableMapper
 from swarmshaper.protocols.ch3_signatures import displacement_signature, label_signature
-from swarmshaper.protocols.ch4_arbitrary import EdgeStack
 from swarmshaper.protocols.controllers import sum_rows, unit_edge_control
+from swarmshaper.protocols.edges import EdgeStack
 
 __all__ = [
     "Ch3Memory",
