@@ -173,7 +173,8 @@ def test_plot_run_writes_a_png_to_a_file_object_and_a_path(map_run, tmp_path):
 
 def test_goal_figure_draws_the_planned_path_and_obstacles(figures):
     from swarmshaper.planning.api import plan
-    from swarmshaper.planning.follow import FollowParams, follow_path
+    from swarmshaper.planning.follow import follow_path
+    from swarmshaper.planning.wheel_law import FollowParams
 
     discs = np.array([[15.0, 0.5, 3.0], [30.0, -1.0, 3.0]])
     params = FollowParams()

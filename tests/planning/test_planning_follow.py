@@ -13,7 +13,8 @@ from swarmshaper.engine.dynamics.two_wheeled import (
 )
 from swarmshaper.errors import InputError
 from swarmshaper.planning import FollowParams, follow, plan
-from swarmshaper.planning.follow import polyline_distance, wheel_law
+from swarmshaper.planning.follow import polyline_distance
+from swarmshaper.planning.wheel_law import wheel_law
 
 
 def test_rotation_matrix_is_a_rotation():

@@ -26,7 +26,8 @@ from swarmshaper.experiments._common import Progress, report, save_figure, save_
 from swarmshaper.planning.api import plan
 from swarmshaper.planning.clusters import identify_clusters
 from swarmshaper.planning.discs import filter_discs, union_area
-from swarmshaper.planning.follow import FollowParams, follow_path
+from swarmshaper.planning.follow import follow_path
+from swarmshaper.planning.wheel_law import FollowParams
 
 __all__ = ["reproduce", "SCENES"]
 

@@ -3,7 +3,8 @@
 Public entry points are :func:`plan` and :func:`follow`; the building blocks live
 in :mod:`.discs` (areas, filtering), :mod:`.clusters` (conglomerates, hulls,
 convex clusters), :mod:`.tangent_graph` (the search), :mod:`.path`,
-:mod:`.follow`, :mod:`.obstacles` (points to discs) and :mod:`.plots`.
+:mod:`.follow`, :mod:`.follower` (the robot's brain), :mod:`.wheel_law` (the law
+(6.2)), :mod:`.obstacles` (points to discs) and :mod:`.plots`.
 """
 
 from swarmshaper.planning.api import PlanResult, follow, plan
@@ -14,9 +15,10 @@ from swarmshaper.planning.discs import (
     filter_discs,
     union_area,
 )
-from swarmshaper.planning.follow import FollowParams, FollowResult, follow_path
+from swarmshaper.planning.follow import FollowResult, follow_path
 from swarmshaper.planning.obstacles import discs_from_points, points_from_occupancy_image
 from swarmshaper.planning.path import Arc, Path, Segment
+from swarmshaper.planning.wheel_law import FollowParams
 
 __all__ = [
     "Arc",

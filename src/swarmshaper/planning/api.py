@@ -61,9 +61,10 @@ from swarmshaper.planning.discs import (
     uncovered_arcs,
     unique_discs,
 )
-from swarmshaper.planning.follow import FollowParams, FollowResult, follow_path
+from swarmshaper.planning.follow import FollowResult, follow_path
 from swarmshaper.planning.path import Path
 from swarmshaper.planning.tangent_graph import SearchStats, shortest_path
+from swarmshaper.planning.wheel_law import FollowParams
 
 __all__ = ["PlanResult", "follow", "plan", "validate_discs", "validate_point"]
 

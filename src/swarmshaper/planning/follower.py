@@ -1,7 +1,7 @@
 """Chapter 6's path follower as a brain on the engine (Section 6.5).
 
 The robot of (6.1) follows a planned polyline with the wheel law (6.2)
-(:func:`~swarmshaper.planning.follow.wheel_law`).  It is a brain like any
+(:func:`~swarmshaper.planning.wheel_law.wheel_law`).  It is a brain like any
 other: each step it receives its :class:`~swarmshaper.engine.localview.LocalisedView`
 (its own pose from the ``localisation`` sensor, which Chapter 6 assumes, and
 its wheel speeds) and its memory (its progress along the path and its heading
@@ -24,6 +24,7 @@ from swarmshaper.engine.brain import Brain, BrainContext, Workspace
 from swarmshaper.engine.localview import ViewBatch
 from swarmshaper.engine.measure import Frame, Measure
 from swarmshaper.options import NoOptions
+from swarmshaper.planning.wheel_law import wheel_law
 
 __all__ = ["FollowMemory", "GoalMeasure", "PathFollower", "PolylinePath", "sample_polyline"]
 
@@ -72,7 +73,7 @@ class FollowMemory:
 
 
 class PathFollower(Brain):
-    """(6.2) on a polyline; ``params`` is a :class:`~swarmshaper.planning.follow.FollowParams`.
+    """(6.2) on a polyline; ``params`` is a :class:`~swarmshaper.planning.wheel_law.FollowParams`.
 
     Every robot of the role follows the same path.
     """
@@ -112,8 +113,6 @@ class PathFollower(Brain):
 
     def control(self, batch: ViewBatch, memories: list[Any], workspace: Workspace) -> np.ndarray:
         """Next wheel speeds of every row; each row updates its own controller state."""
-        from swarmshaper.planning.follow import wheel_law
-
         poses = batch.extra["pose"]
         out = np.empty((batch.n, 2))
         targets = np.empty((batch.n, 2))

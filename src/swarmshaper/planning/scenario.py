@@ -45,8 +45,8 @@ from swarmshaper.limits import (
 )
 from swarmshaper.options import StrictModel
 from swarmshaper.planning.api import validate_discs, validate_point
-from swarmshaper.planning.follow import FollowGains, FollowParams
 from swarmshaper.planning.obstacles import discs_from_points, points_from_occupancy_image
+from swarmshaper.planning.wheel_law import FollowGains, FollowParams
 from swarmshaper.tomlfile import input_error, read_text_file, read_toml
 
 __all__ = ["PlanScenario", "load_plan_scenario", "plan_scenario_from_dict", "read_csv_columns"]

@@ -21,8 +21,8 @@ from swarmshaper.engine.brain import BrainContext
 from swarmshaper.engine.measure import Measure
 from swarmshaper.errors import InputError
 from swarmshaper.options import Finite, Positive
-from swarmshaper.planning.follow import FollowGains, FollowParams
 from swarmshaper.planning.follower import GoalMeasure, PathFollower, PolylinePath, sample_polyline
+from swarmshaper.planning.wheel_law import FollowGains, FollowParams
 from swarmshaper.protocols.base import PROTOCOLS
 
 __all__ = ["FollowOptions", "PathFollowerProtocol"]
