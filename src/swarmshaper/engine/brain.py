@@ -111,9 +111,6 @@ class Workspace:
             self._caches[name] = factory()
         return self._caches[name]
 
-    def drop(self, name: str) -> None:
-        self._caches.pop(name, None)
-
     def clear(self) -> None:
         """Forget every cache (after robots joined or left)."""
         self._caches.clear()

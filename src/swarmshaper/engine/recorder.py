@@ -166,10 +166,6 @@ class Recording:
             return None
         return self._dense(self.sample_wheels, np.nan)
 
-    def alive_at(self, k: int) -> np.ndarray:
-        """uids alive at sample k."""
-        return self.sample_uid[self.sample_offsets[k] : self.sample_offsets[k + 1]]
-
     # -- files ----------------------------------------------------------------
     def save(self, path: str | Path | Any) -> Path | Any:
         """Write the recording to ``path`` (``.npz``), or to a binary file object."""

@@ -120,10 +120,6 @@ class World:
     def column(self, name: str) -> np.ndarray:
         return self._columns[name][0]
 
-    def set_column(self, name: str, values: np.ndarray) -> None:
-        arr = self._columns[name][0]
-        arr[...] = values
-
     def add_objects(self, name: str, factory: Callable[[], Any]) -> list[Any]:
         """Register a row-aligned list whose new entries come from ``factory()``."""
         lst = [factory() for _ in range(self.n)]

@@ -195,10 +195,6 @@ class DiscHull:
             inside |= _in_convex_polygon(points, poly)
         return inside
 
-    def disc_intersects(self, disc: np.ndarray) -> bool:
-        """Whether a disc ``[x, y, r]`` overlaps the hull's interior."""
-        return bool(self.signed_distance(np.asarray(disc[:2])[None])[0] < disc[2])
-
 
 def _point_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     ab = b - a
