@@ -19,7 +19,7 @@ from swarmshaper.formations.scalable import (
 
 THESIS_JSON = Path("/work/shared/thesis-data/thesis.json")
 
-# (3.26) as printed (seed lines 1364-1368), typed independently of the package data.
+# (3.26) as printed (Section 3.6), typed independently of the package data.
 TABLE_3_26 = [
     [[-6, -18], [-6, 9], [12, 9]],
     [[-12, -9], [-6, 9], [18, 0]],

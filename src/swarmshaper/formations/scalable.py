@@ -6,8 +6,8 @@ under the sensing range R.  Here F is a two-dimensional lattice
 ``{i a + j b : i, j integers}``; the thesis's only example, the table (3.26),
 spans the lattice with ``a = (6, -9)``, ``b = (12, 9)`` (metres).
 
-Derived sets, and how the text is read (seed lines 951-985)
-------------------------------------------------------------
+Derived sets, and how the text is read (Section 3.2.2, (3.5)-(3.6))
+--------------------------------------------------------------------
 Upsilon, Pi (3.5)
     Upsilon holds every displacement ``v = d' - d''`` between two points of F
     with ``0 < |v| <= R`` (both ``v`` and ``-v``; the zero displacement
@@ -38,7 +38,7 @@ Delta-Upsilon, Delta-Pi (3.6)
           a side counting as inside.  On a lattice this means the triangle's
           area is half a cell.  It is the only reading found under which the
           text's claim after (3.26) holds ("Delta Upsilon given in (3.26)
-          satisfies its definition in (3.6)", line 1370): (3.26) is exactly
+          satisfies its definition in (3.6)", Section 3.6): (3.26) is exactly
           the set of empty triangles of its lattice within R = 21 m, in both
           orientations, plus one two-robot pair per displacement +-v.
       ``"spread"``
@@ -172,12 +172,12 @@ def is_exclusive(
 ) -> bool:
     """Definition 3.5.1: whether ``group`` (g') is exclusive in ``group + others`` (g).
 
-    The printed condition (line 1206-1208) is garbled; read as: for every
+    The printed condition (Definition 3.5.1, Section 3.5) is garbled; read as: for every
     outside point ``x_bar`` there are two members ``x', x''`` and the normal
     ``x_perp`` of the line through them with
     ``x_perp.(x' - x_bar) * x_perp.(x' - x''') <= 0`` for every other member
     ``x'''``: the line through two members separates ``x_bar`` from the rest
-    of the group.  The remark that follows (line 1210) says what is meant:
+    of the group.  The note after the definition says what is meant:
     some convex polygon encloses g' and leaves every point of ``g - g'``
     outside, i.e. no outside point lies in the convex hull of g'.  Two readings
     of the points on the hull's boundary:

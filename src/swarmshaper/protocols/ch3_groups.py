@@ -12,12 +12,12 @@ the neighbour in row ``j - 1`` of ``displacements``; the local points are
 neighbours is the difference of their displacements.  The robot is in range
 of every neighbour it senses, even when a noisy reading lies beyond R.
 
-Readings of the text (seed lines 917-947 and 1202-1220)
---------------------------------------------------------
+Readings of the text (Section 3.2.1, (3.3)-(3.4); Section 3.5, Definitions 3.5.1-3.5.3, (3.17))
+-----------------------------------------------------------------------------------------------
 g_i (3.3)
     The robot and every robot within R of it (``|x' - x_i| <= R`` holds for
     ``x' = x_i``), i.e. all ``k + 1`` local indices.
-s_l^i, communal-neighbour triples (lines 929-936)
+s_l^i, communal-neighbour triples ((3.4) i) and ii), Section 3.2.1)
     Three members of g_i that are i) mutually within R and ii) *compact* in
     g_i.  Condition ii) has the same form as (3.6) (d) and the same two
     readings, behind the option ``compactness`` (see

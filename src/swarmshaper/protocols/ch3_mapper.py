@@ -6,8 +6,8 @@ group onto the scalable formation F (Step 0 (3.18), growth Steps 1..q
 (3.19)-(3.22), two-robot groups (3.23)) and returns the control edges of
 (3.8).  The brains that run it are in :mod:`swarmshaper.protocols.ch3_scalable`.
 
-Readings of Protocol 3.5.1 (seed lines 1200-1330)
--------------------------------------------------
+Readings of Protocol 3.5.1 (thesis Section 3.5, (3.17)-(3.23))
+--------------------------------------------------------------
 Groups (3.4) are those of :mod:`swarmshaper.protocols.ch3_groups`: the own
 groups are the communal triples containing the robot (compact in g_i, option
 ``compactness``) and the in-range pairs with the robot in no such triple; the
@@ -23,7 +23,8 @@ The triples Step 0 ranks (3.18)
     compact *in m_j^i*.  They depend on m_j^i alone, so every member of the
     reference ranks the same ones; this is what the text claims for w_j^i
     ("groups ... that can access the same set of displacements from m_j^i",
-    line 946) and what the unanimity of (3.8) needs (line 1014).
+    Section 3.2.1, after (3.4)) and what the unanimity of (3.8) needs
+    (Section 3.3, the remark after (3.10)).
     ``"own"``: the printed definition, the robot's triples s_l^i (compact in
     its own g_i) inside m_j^i; members with different surroundings may then
     rank different triples.
