@@ -39,7 +39,6 @@ def _case(n: int, seed: int, tau: float, t_max: float) -> dict:
     sc = seeded_scenario(n, seed=seed, tau=tau, t_max=t_max, record_every=max(1, n // 20))
     t0 = time.perf_counter()
     sim = build_simulation(sc)
-    sim.reset()
     build_s = time.perf_counter() - t0
     brain = sim._default_brain
     spent = [0.0]

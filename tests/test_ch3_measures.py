@@ -14,6 +14,7 @@ from swarmshaper.engine.stop import StopParams
 from swarmshaper.errors import InputError
 from swarmshaper.formations.scalable import ScalableFormation
 from swarmshaper.measures.lattice import link_lattice_errors
+from swarmshaper.objectives.lattice import LatticeObjective
 from swarmshaper.scenario import scenario_from_dict
 
 TRI = ScalableFormation.triangular(10.0, 15.0)
@@ -49,7 +50,8 @@ def sim_for(x, *, brain=None, stop=None, **kw) -> Simulation:
         engine=EngineParams(dt=0.1),
         stop=stop or StopParams(rule="t-max", t_max=0.5, tolerance=0.5),
         dynamics=Discrete(Discrete.Options(tau=0.1)),
-        lattice=TRI,
+        objective=LatticeObjective(lattice=TRI),
+        measures=["control", "connectivity", "lattice", "recovery", "bodies", "control_edges"],
         **kw,
     )
 
@@ -154,7 +156,7 @@ def test_control_tau_selects_the_discrete_model():
 
 def test_reference_targets_are_distinct_sites_nearest_the_robots():
     """Robots sharing a site: the nearest keeps it, the other takes the nearest free site."""
-    from swarmshaper.analysis.metrics import _distinct_sites
+    from swarmshaper.objectives.lattice import _distinct_sites
 
     basis = np.asarray(TRI.generators, dtype=float)
     coords = np.array([[0, 0], [1, 0], [1, 0], [0, 1]])

@@ -114,7 +114,6 @@ def test_decide_batch_matches_decide(grain, interval):
             options={"grain": grain, "min_interval": interval, "quiet_interval": interval},
         )
         sim = Simulation.from_scenario(sc)
-        sim.reset()
         if not batch:
             sim._groups[0].brain.decide_batch = lambda *a, **k: None
         while not sim.done:
@@ -126,7 +125,6 @@ def test_decide_batch_matches_decide(grain, interval):
 def test_nine_robots_converge_with_grain_repair():
     sc = thesis_scenario("ch3-scalable-plus", seed=0, t_max=20.0, rule="converged")
     sim = Simulation.from_scenario(sc)
-    sim.reset()
     while not sim.done:
         sim.step()
     m = sim.measures()
@@ -147,7 +145,6 @@ def test_min_interval_spaces_the_protocol_runs(batch):
             options={"min_interval": interval, "grain": "off"},
         )
         sim = Simulation.from_scenario(sc)
-        sim.reset()
         if not batch:
             sim._groups[0].brain.decide_batch = lambda *a, **k: None
         gaps = []

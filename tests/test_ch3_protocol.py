@@ -133,7 +133,6 @@ def test_join_near_places_arrivals_next_to_the_team():
     from swarmshaper.build import build_simulation
 
     sim = build_simulation(ch3.growth_scenario(seed=5, first=0.5))
-    sim.reset()
     while sim.t < 0.6:
         sim.step()
     x = sim.world.positions

@@ -132,7 +132,7 @@ def test_corner_reference_against_brute_force():
     brute force over every turn (fine grid) and every assignment (permutations)."""
     import itertools
 
-    from swarmshaper.analysis.metrics import corner_reference
+    from swarmshaper.objectives.corners import corner_reference
 
     centre = np.array([2.0, -1.0])
     ang = np.array([0.1, 1.7, 3.2, 4.9])

@@ -113,7 +113,7 @@ def test_error_series_matches_an_independent_recomputation():
     a, b = rec.sample_offsets[k], rec.sample_offsets[k + 1]
     uid = rec.sample_uid[a:b]
     x = rec.sample_pos[a:b]
-    _, err, ang = corner_errors(x, rec.uid_role[uid], sc.corners, sc.sensing.range)
+    _, err, ang = corner_errors(x, rec.uid_role[uid], sc.objective.corners, sc.sensing.range)
     fol = uid[rec.uid_role[uid] == role_code("follower")]
     cols = [es["follower_uids"].index(int(u)) for u in fol]
     np.testing.assert_allclose(np.array(es["displacement"][8])[cols], err, atol=1e-5)
@@ -197,12 +197,12 @@ def _plan_run(tmp_path: Path, scene: str, file: str = "scene.toml"):
 
 def test_a_planned_path_goes_round_the_disc(tmp_path):
     sc = _plan_run(tmp_path, SCENE.format(sx=-8.0, gx=8.0, ox=0.0, r=2.0))
-    path = sc.leader_motion.path
+    path = sc.objective.motion.path
     np.testing.assert_allclose(path[0], [-8, 0], atol=1e-9)
     np.testing.assert_allclose(path[-1], [8, 0], atol=1e-9)
     # clear of the disc inflated by the scene's robot radius (3 m)
     assert np.hypot(*path.T).min() >= 3.0 - 1e-6
-    assert sc.leader_motion.obstacles.shape == (1, 3)
+    assert sc.objective.motion.obstacles.shape == (1, 3)
 
 
 @pytest.mark.parametrize(
@@ -270,7 +270,7 @@ def test_the_escort_scene_reaches_animate_and_replay(tmp_path):
     rec = run(sc).recording
     discs, paths = scene_of(rec)
     np.testing.assert_allclose(discs, [[0.0, 0.0, 2.0]])
-    np.testing.assert_allclose(paths[0], sc.leader_motion.path, atol=1e-9)
+    np.testing.assert_allclose(paths[0], sc.objective.motion.path, atol=1e-9)
     d = decode_data(encode_data(rec))
     np.testing.assert_allclose(d["obstacles"], discs, atol=1e-6)
     np.testing.assert_allclose(d["paths"][0], paths[0], atol=1e-5)

@@ -96,13 +96,18 @@ def _metrics_without_wall(m):
 
 
 def _scenario_for(protocol: str, seed: int):
-    if PROTOCOLS.get(protocol).command == "wheels":
+    example = {"corners": "ch5-leaders.toml", "goal": "follow-waypoints.toml"}.get(
+        PROTOCOLS.get(protocol).objective
+    )
+    if example is not None:  # the objective's own example (leaders, or a path to follow)
         from pathlib import Path
 
         from swarmshaper.scenario import load_scenario
 
         examples = Path(__file__).resolve().parents[1] / "examples"
-        return load_scenario(examples / "follow-waypoints.toml").with_seed(seed)
+        sc = load_scenario(examples / example).with_seed(seed)
+        assert sc.protocol == protocol
+        return sc
     if PROTOCOLS.get(protocol).fixed_team and protocol != "centralised":
         from swarmshaper.experiments.ch4 import thesis_scenario as ch4_scenario
 

@@ -112,7 +112,7 @@ def test_lattice_figure_marks_the_fitted_sites_and_the_defects(lattice_run, figu
     sc, res = lattice_run
     rec = res.recording
     ch3_plots.plot_lattice_run(
-        rec, res.metrics, io.BytesIO(), sc.lattice, tolerance=sc.stop.tolerance
+        rec, res.metrics, io.BytesIO(), sc.objective.lattice, tolerance=sc.stop.tolerance
     )
     (fig,) = figures
     ax, err_ax, defects_ax = fig.axes[:3]
@@ -131,7 +131,7 @@ def test_lattice_figure_of_a_large_team_draws_no_paths(lattice_run, figures, mon
     sc, res = lattice_run
     rec = res.recording
     monkeypatch.setattr(plots, "MAX_PATH_TEAM", rec.n_uids - 1)
-    ch3_plots.plot_lattice_run(rec, res.metrics, io.BytesIO(), sc.lattice)
+    ch3_plots.plot_lattice_run(rec, res.metrics, io.BytesIO(), sc.objective.lattice)
     long_lines = [ln for ln in figures[0].axes[0].lines if len(ln.get_xdata()) > 2]
     assert long_lines == []
 
@@ -139,13 +139,15 @@ def test_lattice_figure_of_a_large_team_draws_no_paths(lattice_run, figures, mon
 def test_lattice_defects_are_the_measures_definition(lattice_run):
     sc, res = lattice_run
     final = res.recording.positions[-1]
-    bad = ch3_plots.lattice_defect_robots(final, sc.lattice, sc.stop.tolerance, sc.sensing.range)
+    bad = ch3_plots.lattice_defect_robots(
+        final, sc.objective.lattice, sc.stop.tolerance, sc.sensing.range
+    )
     assert bad.size == res.metrics["lattice_defects"]
     # a robot moved off its site by more than the tolerance becomes a defect
     moved = final.copy()
     good = np.setdiff1d(np.arange(final.shape[0]), bad)[0]
     moved[good] += 3.0 * sc.stop.tolerance
-    assert good in ch3_plots.lattice_defect_robots(moved, sc.lattice, sc.stop.tolerance)
+    assert good in ch3_plots.lattice_defect_robots(moved, sc.objective.lattice, sc.stop.tolerance)
 
 
 def test_map_figure_explains_markers_and_labels(map_run, figures):

@@ -119,7 +119,7 @@ def bench_step(
     tell = progress or (lambda phase, done, total: None)
     tell("build", 0, 1)
     t0 = time.perf_counter()
-    sim = build_simulation(sc)
+    sim = build_simulation(sc, progress=tell)  # "init": the Initialisation (2.9), robot by robot
     reset_s = time.perf_counter() - t0
     tell("build", 1, 1)
     for k in range(5):

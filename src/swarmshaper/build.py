@@ -1,8 +1,9 @@
 """Scenario -> Simulation: resolve every plug-in a scenario names and wire the stepper.
 
-This is the one place where protocols, dynamics, adapters, safety stages,
-sensors and events meet; :meth:`swarmshaper.engine.simulation.Simulation.from_scenario`,
-the runner and the CLI all build runs through :func:`build_simulation`.
+This is the one place where protocols, objectives, dynamics, adapters,
+safety stages, sensors, measures and events meet;
+:meth:`swarmshaper.engine.simulation.Simulation.from_scenario`, the runner and
+the CLI all build runs through :func:`build_simulation`.
 """
 
 from __future__ import annotations
@@ -12,17 +13,26 @@ from typing import Any
 
 import numpy as np
 
+import swarmshaper.measures  # noqa: F401  (registers the measures by name)
 from swarmshaper import formations as fm
 from swarmshaper.engine.adapters import ADAPTERS
 from swarmshaper.engine.brain import Brain, BrainContext
 from swarmshaper.engine.dynamics import DYNAMICS
+from swarmshaper.engine.measure import MEASURES
 from swarmshaper.engine.safety import SAFETY, SafetyContext
 from swarmshaper.engine.sensors import SENSORS
 from swarmshaper.engine.simulation import Simulation
 from swarmshaper.protocols import PROTOCOLS
 from swarmshaper.scenario import Scenario, load_scenario
 
-__all__ = ["build_simulation", "make_brain", "seeds", "start_positions"]
+__all__ = [
+    "STANDARD_MEASURES",
+    "build_simulation",
+    "make_brain",
+    "measure_factories",
+    "seeds",
+    "start_positions",
+]
 
 
 def seeds(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
@@ -36,15 +46,18 @@ def seeds(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
 
 
 def start_positions(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
-    """The scenario's explicit start, or a random start connected under R.
+    """The scenario's explicit start, or a random start: the objective's own draw
+    (Chapter 5: followers around the leaders), else a start connected under R.
 
-    For a leader-follower team (``[leaders]``) the followers' start only:
-    explicit, or drawn at random (:func:`random_followers`).
+    For an objective with extra roles (Chapter 5's leaders), the start of the
+    scenario's robots only (:meth:`~swarmshaper.objectives.Objective.team`
+    adds the others).
     """
     if scenario.start is not None:
         return np.array(scenario.start, dtype=float)
-    if scenario.leaders is not None:
-        return random_followers(scenario, rng)
+    own = scenario.objective.draw_start(scenario, rng)
+    if own is not None:
+        return own
     draw = (
         fm.repaired_connected_points
         if scenario.init == "random-connected-repair"
@@ -60,68 +73,35 @@ def start_positions(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
     )
 
 
-def random_followers(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
-    """``(n, 2)`` followers drawn uniformly, no body on another or on a leader.
-
-    Inside ``[arena] bounds`` (bodies whole) when there is an arena (and, when
-    ``robots.region`` is given, within the square of that side centred on the
-    leaders' centroid), else in that square (default side 40 m); bodies
-    keep ``robots.min_spacing`` between them.  Each robot gets
-    ``robots.max_tries`` draws.
-
-    Raises
-    ------
-    InputError
-        When a robot finds no free place.
-    """
-    from swarmshaper.errors import InputError
-
-    r = scenario.robot_radius
-    lead = np.asarray(scenario.leaders, dtype=float)
-    c = lead.mean(axis=0)
-    if scenario.arena is not None:
-        xmin, ymin, xmax, ymax = scenario.arena
-        lo, hi = np.array([xmin + r, ymin + r]), np.array([xmax - r, ymax - r])
-        if scenario.follower_region is not None:  # near the leaders, within the arena
-            lo = np.maximum(lo, c - scenario.follower_region / 2)
-            hi = np.minimum(hi, c + scenario.follower_region / 2)
-    else:
-        lo, hi = c - scenario.region / 2, c + scenario.region / 2
-    if np.any(hi < lo):
-        raise InputError("robots.radius", "the bodies do not fit in the arena")
-    gap = 2 * r + scenario.min_spacing
-    placed = [p for p in lead]
-    out = []
-    for k in range(scenario.n_robots):
-        for _ in range(scenario.max_tries):
-            p = lo + (hi - lo) * rng.random(2)
-            if all(np.hypot(*(p - q)) >= gap for q in placed):
-                break
-        else:
-            raise InputError(
-                "robots.count",
-                f"robot {k} found no free place in {scenario.max_tries} tries "
-                "(fewer robots, a larger arena or region, or more robots.max_tries)",
-            )
-        placed.append(p)
-        out.append(p)
-    return np.array(out).reshape(-1, 2)
-
-
 def make_brain(scenario: Scenario) -> Brain:
     """The scenario's protocol, constructed as a run constructs it."""
     dynamics = DYNAMICS.get(scenario.dynamics.name)(scenario.dynamics.options)
-    ctx = BrainContext(
+    return PROTOCOLS.get(scenario.protocol)(_context(scenario, dynamics), scenario.protocol_options)
+
+
+def _context(scenario: Scenario, dynamics: Any) -> BrainContext:
+    return BrainContext(
         sensing_range=scenario.sensing.range,
         control_range=scenario.control_range,
         dt=dynamics.step_period(scenario.engine.dt),
-        objective=scenario.corners if scenario.corners is not None else (
-            scenario.lattice if scenario.lattice is not None else scenario.formation
-        ),
+        objective=scenario.objective.brain_facts,
         radius=scenario.robot_radius,
         wheel_base=getattr(dynamics.options, "wheel_base", None),
     )
-    return PROTOCOLS.get(scenario.protocol)(ctx, scenario.protocol_options)
+
+
+#: the measures every run has, in order: before the objective's own ...
+STANDARD_MEASURES = ("control", "connectivity")
+#: ... and after them (then the brains' own, then the objective's late ones)
+STANDARD_MEASURES_AFTER = ("bodies", "control_edges")
+
+
+def measure_factories(scenario: Scenario) -> list[Any]:
+    """The run's measures by name (:data:`~swarmshaper.engine.measure.MEASURES`):
+    the standard set with the objective's in its place."""
+    o = scenario.objective
+    names = (*STANDARD_MEASURES, *o.measures, *STANDARD_MEASURES_AFTER, *o.late_measures)
+    return [MEASURES.get(name) for name in names]
 
 
 def build_simulation(
@@ -129,6 +109,9 @@ def build_simulation(
     *,
     seed: int | None = None,
     start: np.ndarray | None = None,
+    team_start: np.ndarray | None = None,
+    team_headings: np.ndarray | None = None,
+    progress: Any = None,
     **overrides: Any,
 ) -> Simulation:
     """A ready-to-step :class:`Simulation` for a scenario.
@@ -140,10 +123,18 @@ def build_simulation(
     seed
         Overrides the scenario's seed.
     start
-        ``(n, 2)`` start positions instead of the scenario's.
+        ``(n, 2)`` start positions instead of the scenario's (its robots'
+        only: an objective's extra roles, such as Chapter 5's leaders, start
+        where the objective places them).
+    team_start, team_headings
+        ``(N, 2)`` and ``(N,)``: the whole team's start and headings (every
+        uid in order, extra roles included), replacing what the scenario and
+        its objective would give; the lab starts a run from measured poses.
+    progress
+        Called as ``progress("init", done, total)`` during the Initialisation.
     overrides
         Keyword arguments passed on to :class:`Simulation` (``plant``,
-        ``measures``, ``meta``, ...).
+        ``meta``, ...; ``measures`` adds measure factories after the run's own).
     """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if seed is not None and seed != sc.seed:
@@ -153,11 +144,13 @@ def build_simulation(
     dyn_cls = DYNAMICS.get(sc.dynamics.name)
     dynamics = dyn_cls(sc.dynamics.options)
     dt = dynamics.step_period(sc.engine.dt)
-    brain = make_brain(sc)
+    context = _context(sc, dynamics)
+    brain = PROTOCOLS.get(sc.protocol)(context, sc.protocol_options)
+    objective = sc.objective
     sctx = SafetyContext(
         sc.sensing.range,
         dt,
-        sc.formation,
+        objective.brain_facts,
         sc.robot_radius,
         wheel_base=getattr(dynamics.options, "wheel_base", None),
         max_wheel_speed=getattr(dynamics.options, "max_wheel_speed", None),
@@ -176,20 +169,28 @@ def build_simulation(
         "seed": sc.seed,
         "sensing_range": float(sc.sensing.range),
     }
-    if sc.leader_motion is not None:  # the escort's scene, for animate and replay
-        meta["obstacles"] = np.round(sc.leader_motion.obstacles, 9).tolist()
-        meta["paths"] = [np.round(sc.leader_motion.path, 9).tolist()]
+    meta.update(objective.meta())
     meta.update(overrides.pop("meta", {}))
     headings = None
     if isinstance(sc.headings, str):  # "random": drawn with the start
         headings = start_rng.uniform(-np.pi, np.pi, x0.shape[0])
     elif sc.headings is not None:
         headings = np.asarray(sc.headings, dtype=float)
-    if sc.leaders is not None:
-        team = _team(sc, x0, headings, dynamics, brain.context)
-        x0, headings = team.pop("start"), team.pop("headings")
-        overrides["measures"] = [*overrides.get("measures", ()), team.pop("measure")]
-        overrides.update(team)
+    team = objective.team(x0, headings, dynamics, context)
+    if team is not None:  # extra roles (Chapter 5's leaders) before the scenario's robots
+        x0, headings = team.start, team.headings
+        overrides.setdefault("role", team.role)
+        overrides.setdefault("role_brains", team.role_brains)
+    if team_start is not None:
+        team_start = np.asarray(team_start, dtype=float).reshape(-1, 2)
+        if team_start.shape != x0.shape:
+            raise ValueError(
+                f"team_start: {team_start.shape[0]} rows for a team of {x0.shape[0]} robots"
+            )
+        x0 = team_start
+        if team_headings is not None:
+            headings = np.asarray(team_headings, dtype=float).reshape(-1)
+    measures = [*measure_factories(sc), *overrides.pop("measures", ())]
     return Simulation(
         x0,
         brain,
@@ -198,7 +199,7 @@ def build_simulation(
         comms=sc.comms,
         engine=sc.engine,
         stop=sc.stop,
-        formation=sc.formation,
+        formation=objective.points,
         dynamics=dynamics,
         adapter=adapter,
         safety=safety,
@@ -206,41 +207,12 @@ def build_simulation(
         radius=sc.robot_radius,
         arena=sc.arena,
         sensors=sensors,
+        measures=measures,
         stage_factory=lambda name: SAFETY.get(name)(sctx),
         initial_claims=sc.initial_points,
-        lattice=sc.lattice,
+        objective=objective,
         headings=headings,
         meta=meta,
+        progress=progress,
         **overrides,
     )
-
-
-def _team(sc: Scenario, followers: np.ndarray, headings, dynamics, context) -> dict[str, Any]:
-    """Leaders (uids 0..M-1, standing still or on their path) and followers (after
-    them) of Chapter 5."""
-    from swarmshaper.measures.leader_follower import LeaderFollowerMeasure
-    from swarmshaper.protocols.ch5_leader_follower import StationaryLeader
-    from swarmshaper.protocols.ch5_leaders import PathLeader
-
-    motion = sc.leader_motion
-    if motion is None:
-        leader: Brain = StationaryLeader(context)
-    else:
-        leader = PathLeader(context, motion, getattr(dynamics.options, "max_wheel_speed", None))
-    lead = np.asarray(sc.leaders, dtype=float)
-    m = lead.shape[0]
-    h0 = float(getattr(dynamics.options, "initial_heading", 0.0))
-    fh = np.full(followers.shape[0], h0) if headings is None else headings
-    return {
-        "start": np.vstack([lead, followers]),
-        "headings": np.concatenate([np.full(m, h0), fh]),
-        "role": ["leader"] * m + ["follower"] * followers.shape[0],
-        "role_brains": {"leader": leader},
-        "measure": LeaderFollowerMeasure(
-            sc.corners,
-            sc.sensing.range,
-            sc.arena,
-            goal=None if motion is None else motion.goal,
-            goal_tolerance=0.0 if motion is None else motion.goal_tolerance,
-        ),
-    }

@@ -130,11 +130,7 @@ def simulate(
     else:
         click.echo(
             f"{display_text(m['scenario'])} [{m['protocol']}, seed {m['seed']}]: "
-            f"{'converged' if m['converged'] else 'NOT converged'} ({m['outcome']}); "
-            f"t_m={m['t_m']} t_s={m['t_s']} sim_time={m['sim_time']} s; "
-            f"formation error {_fmt(m['formation_error'], '.3g')} m, "
-            f"shape error {_fmt(m['shape_error'], '.3g')} m; "
-            f"path ratio {_fmt(m['path_ratio'], '.3f')}; remaps {m['remaps']}"
+            + result.objective.summary_line(m)
         )
         if out_dir is not None:
             video = "" if no_video else ", run.gif"

@@ -35,12 +35,16 @@ how many slots are real).
 Actions.  A velocity ``(2,)`` (m/s, within ``max_speed``) for velocity
 dynamics; for two-wheeled robots a wheel-speed increment ``(2,)``, the
 ``f(k)`` of ``v(k + 1) = v(k) + f(k)`` (within the dynamics'
-``max_wheel_change``).  The scenario's safety stages filter the actions as
-they filter a brain's commands.
+``max_wheel_change``).  The actions take the brains' place in the stepper
+(``Simulation.step(commands=...)``), so the scenario's safety stages filter
+them, and the adapter turns velocities into wheel speeds, as for a brain's
+own commands.
 
 Rewards and termination.  Every agent gets the same reward each step: minus
-the team's objective error (the assignment or lattice ``formation_error``,
-Chapters 2-4; the mean follower displacement error, Chapter 5), minus
+the team's objective error, as the run's objective module defines it
+(:meth:`swarmshaper.objectives.Objective.reward`: the assignment or lattice
+``formation_error``, Chapters 2-4; the mean follower displacement error,
+Chapter 5; the farthest robot's distance to the goal, Chapter 6), minus
 ``collision_penalty`` times the number of body pairs overlapping.  An agent
 terminates when the scenario's stop rule holds (every robot), or when it
 leaves; all truncate at ``stop.t_max``.
@@ -56,7 +60,6 @@ scripted, a rollout is the ``simulate`` run of the same seed
 
 from __future__ import annotations
 
-import types
 from pathlib import Path
 from typing import Any
 
@@ -122,6 +125,7 @@ class FormationEnv(ParallelEnv):
         self._act_space = None
         self._sim = None
         self._build()
+        self._fresh = True  # built, not stepped: the first reset() starts it as it is
         sim = self._sim
         w = sim.world
         self._lead = role_code("leader")
@@ -149,25 +153,7 @@ class FormationEnv(ParallelEnv):
     def _build(self) -> None:
         from swarmshaper.build import build_simulation
 
-        sim = build_simulation(self.scenario)
-        brain = sim._default_brain  # the agents' brain: the scenario's protocol
-        inner = brain.control
-        env = self
-
-        def control(self_brain, batch, memories, workspace):  # noqa: ARG001
-            own = np.asarray(inner(batch, memories, workspace), dtype=float).reshape(-1, 2)
-            env._protocol = dict(zip(batch.uid.tolist(), own, strict=True))
-            out = own.copy()
-            for r, u in enumerate(batch.uid.tolist()):
-                a = env._actions.get(int(u))
-                if a is not None:
-                    out[r] = a
-            return out
-
-        brain.control = types.MethodType(control, brain)
-        self._sim = sim
-        self._actions: dict[int, np.ndarray] = {}
-        self._protocol: dict[int, np.ndarray] = {}
+        self._sim = build_simulation(self.scenario)
 
     def _scripted(self) -> set[str]:
         s = self._scripted_spec
@@ -249,18 +235,7 @@ class FormationEnv(ParallelEnv):
         return {a: self._observe(views[_uid(a)]) for a in self.agents}
 
     def _reward(self) -> float:
-        sim = self._sim
-        err = 0.0
-        for name in ("assignment", "lattice"):
-            if sim.has_measure(name):
-                v = getattr(sim.measure(name), "formation_error", None)
-                if v is not None and np.isfinite(v):
-                    err = float(v)
-                break
-        if sim.has_measure("leader_follower"):
-            lf = sim.measure("leader_follower")
-            if lf.errors.size and np.all(np.isfinite(lf.errors)):
-                err = float(lf.errors.mean())
+        err = self.scenario.objective.reward(self._sim)
         return -err - self.collision_penalty * self._overlaps()
 
     def _overlaps(self) -> int:
@@ -280,11 +255,13 @@ class FormationEnv(ParallelEnv):
     # -- the ParallelEnv API ---------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Start a run (``seed`` overrides the scenario's); observations and infos."""
-        if seed is not None:
+        if seed is not None and int(seed) != self.scenario.seed:
             self.scenario = self.scenario.with_seed(int(seed))
-        self._build()
+            self._fresh = False
+        if not self._fresh:  # the run built by the constructor serves the first reset
+            self._build()
+        self._fresh = False
         sim = self._sim
-        sim.reset()
         alive = {_agent(int(u)) for u, r in zip(sim.world.uid, sim.world.role, strict=True)}
         self.agents = [a for a in self.possible_agents if a in alive]
         return self._observations(), {a: {} for a in self.agents}
@@ -305,10 +282,10 @@ class FormationEnv(ParallelEnv):
             if self._wheeled:
                 act = np.asarray(views[_uid(a)].wheels, dtype=float) + act
             cmd[_uid(a)] = act
-        self._actions = cmd
         acting = list(self.agents)
-        info = sim.step()
-        self._actions = {}
+        rows_before = {int(u): r for r, u in enumerate(sim.world.uid.tolist())}
+        info = sim.step(commands=cmd)
+        protocol = sim.last_brain_command
         reward = self._reward()
         alive = {int(u) for u in sim.world.uid}
         t_max_hit = info.done and not sim.rule_holds()
@@ -321,7 +298,8 @@ class FormationEnv(ParallelEnv):
             rewards[a] = reward
             terms[a] = bool(done or gone)
             truncs[a] = bool(t_max_hit)
-            p = self._protocol.get(u)
+            row = rows_before.get(u)
+            p = None if row is None else protocol[row]
             if p is not None and self._wheeled:
                 p = p - np.asarray(views[u].wheels, dtype=float)
             infos[a] = {"protocol_action": None if p is None else np.asarray(p, dtype=float)}

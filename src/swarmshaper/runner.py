@@ -14,7 +14,6 @@ from typing import Any
 
 import numpy as np
 
-from swarmshaper.analysis.metrics import corner_reference, lattice_metrics, run_metrics
 from swarmshaper.build import build_simulation, seeds, start_positions
 from swarmshaper.engine.recorder import Recording
 from swarmshaper.scenario import Scenario, load_scenario
@@ -28,20 +27,48 @@ __all__ = [
     "start_positions",
     "seeds",
     "JSON_KEYS",
+    "KEY_ORDER",
 ]
 
-#: the keys ``simulate --json`` always prints
+#: the keys ``simulate --json`` prints for every run, whatever its objective;
+#: each objective adds its own (docs/scenarios.md lists them)
 JSON_KEYS = (
     "scenario",
     "protocol",
     "seed",
     "n_robots",
     "converged",
+    "sim_time",
+    "steps",
+    "total_path_length",
+    "min_pair_distance",
+    "connected_throughout",
+    "protocol_activations",
+    "outcome",
+    "n_robots_start",
+    "n_robots_end",
+    "events_applied",
+    "dynamics",
+    "safety_interventions",
+    "wall_time_s",
+)
+
+#: the order of the keys in a summary (keys absent from a run are skipped;
+#: keys not listed follow in the order the objective gives them)
+KEY_ORDER = (
+    "scenario",
+    "protocol",
+    "seed",
+    "n_robots",
+    "n_leaders",
+    "n_followers",
+    "converged",
     "one_to_one",
     "formation_error",
     "shape_error",
     "t_m",
     "t_s",
+    "t_converged",
     "sim_time",
     "steps",
     "total_path_length",
@@ -51,32 +78,24 @@ JSON_KEYS = (
     "connected_throughout",
     "protocol_activations",
     "remaps",
-    "wall_time_s",
+    "memory_exhausted",
+    "valid_activations",
+    "outcome",
+    "final_connectivity",
+    "theorem_2_3_3",
+    "final_mapping",
     "n_robots_start",
     "n_robots_end",
     "events_applied",
     "dynamics",
     "safety_interventions",
     "reference_method",
-)
-
-
-#: the keys a leader-follower run (Chapter 5) adds
-LEADER_FOLLOWER_KEYS = (
-    "collisions",
-    "collision_pairs",
-    "border_violations",
-    "min_separation",
-    "final_displacement_error",
-    "final_angle_error",
-    "t_formation",
-    "follower_uids",
-    "tracking_error_mean",
-    "tracking_error_max",
-    "tracking_lag",
-    "tracking_lag_s",
-    "tracking_time",
-    "error_series",
+    "wall_time_s",
+    "min_body_gap",
+    "collision_steps",
+    "reached",
+    "time_to_goal",
+    "recoveries",
 )
 
 
@@ -92,11 +111,15 @@ class RunResult:
         Trajectories, decisions and events.
     start
         ``(n, 2)`` start positions of the starting team.
+    objective
+        The run's resolved objective (draws ``trajectories.png``); None: the
+        map figure.
     """
 
     metrics: dict[str, Any]
     recording: Recording
     start: np.ndarray
+    objective: Any = None
 
     def save(self, out_dir: str | Path, *, figure: bool = True, video: bool = False) -> list[Path]:
         """Write ``summary.json``, ``recording.npz`` and (optionally) ``trajectories.png``
@@ -117,10 +140,13 @@ class RunResult:
         self.recording.save(buf)
         files["recording.npz"] = buf.getvalue()
         if figure:
-            from swarmshaper.analysis.plots import plot_run
-
             png = io.BytesIO()
-            plot_run(self.recording, png)
+            if self.objective is not None:
+                self.objective.figure(self.recording, self.metrics, png)
+            else:
+                from swarmshaper.analysis.plots import plot_map_run
+
+                plot_map_run(self.recording, self.metrics, png)
             files["trajectories.png"] = png.getvalue()
         if video:
             files["run.gif"] = short_video(self.recording)
@@ -174,128 +200,50 @@ def run(
     """
     if seed is not None and seed != scenario.seed:
         scenario = scenario.with_seed(seed)
-    sim = build_simulation(scenario)
-    sim.reset(progress)
+    sim = build_simulation(scenario, progress=progress)
     return result_of(scenario, sim, sim.run(progress))
 
 
 def result_of(scenario: Scenario, sim: Any, out: Any = None) -> RunResult:
     """The :class:`RunResult` (metrics, recording) of a simulation of ``scenario``
-    stepped as far as the caller wanted; ``out`` is its ``output()`` if at hand."""
+    stepped as far as the caller wanted; ``out`` is its ``output()`` if at hand.
+
+    The keys common to every run come from the engine's counters and the
+    standard measures; the objective adds its own
+    (:meth:`~swarmshaper.objectives.Objective.metrics`).
+    """
     out = sim.output() if out is None else out
     x = out.extra
-    assign = out.measures.get("assignment")
     summ: dict[str, Any] = {}
     for m in out.measures.values():
         summ.update(m.summary())
-    lattice = out.measures.get("lattice")
-    if lattice is not None:
-        extra = lattice_metrics(
-            start=x["start_positions"],
-            final_positions=x["final_positions"],
-            path_lengths=x["path_lengths"],
-            lattice_measure=lattice,
-            R=scenario.sensing.range,
-            connected=bool(out.measures["connectivity"].connected),
-        )
-        ferr = extra["formation_error"]
-        converged = bool(lattice.converged)
-        assign = lattice
-    elif scenario.formation.shape[0]:
-        extra = run_metrics(
-            start=x["start_positions"],
-            final_positions=x["final_positions"],
-            final_points=x["final_points"],
-            D=scenario.formation,
-            path_lengths=x["path_lengths"],
-            R=scenario.sensing.range,
-            r=scenario.control_range,
-            tolerance=scenario.stop.tolerance,
-        )
-        ferr = extra["formation_error"]
-        converged = bool(
-            extra["one_to_one"] and ferr is not None and ferr <= scenario.stop.tolerance
-        )
-    elif "leader_follower" in out.measures:  # Chapter 5: cornering the leaders
-        extra = _no_formation_metrics(x["path_lengths"], summ)
-        extra["outcome"] = "cornered" if summ["formation_reached"] else "not-cornered"
-        lf = out.measures["leader_follower"]
-        fol = np.isin(x["final_uids"], lf.follower_uids)
-        if lf.centre is not None and fol.any():
-            ref = corner_reference(x["start_positions"][fol], lf.kappa, lf.centre)
-            if ref is not None:
-                total = float(x["path_lengths"][fol].sum())
-                extra["reference_path_length"] = ref
-                extra["path_ratio"] = total / ref if ref > 0 else None
-                extra["reference_method"] = "corners-turned"
-        ferr = None
-        converged = bool(summ["formation_reached"])
-    else:  # no formation to reach (a path follower): the goal is the objective
-        extra = _no_formation_metrics(x["path_lengths"], summ)
-        ferr = None
-        converged = bool(summ.get("reached", False))
-    metrics: dict[str, Any] = {
+    objective = scenario.objective
+    values: dict[str, Any] = {
         "scenario": scenario.name,
         "protocol": scenario.protocol,
         "seed": scenario.seed,
-        "n_robots": scenario.n_robots,
-        "converged": converged,
-        "one_to_one": extra["one_to_one"],
-        "formation_error": ferr,
-        "shape_error": extra["shape_error"],
-        "t_m": _round(getattr(assign, "t_m", None)),
-        "t_s": _round(getattr(assign, "t_s", None) or summ.get("t_s_edges")),
-        "t_converged": _round(getattr(assign, "t_converged", None)),
+        "n_robots": scenario.n_robots + objective.extra_robots,
         "sim_time": _round(out.sim_time),
         "steps": out.steps,
-        "total_path_length": extra["total_path_length"],
-        "reference_path_length": extra["reference_path_length"],
-        "path_ratio": extra["path_ratio"],
+        "total_path_length": float(x["path_lengths"].sum()),
         "min_pair_distance": summ["min_pair_distance"],
         "connected_throughout": summ["connected_throughout"],
         "protocol_activations": out.activations,
-        "remaps": out.remaps,
-        "memory_exhausted": out.memory_exhausted,
-        "valid_activations": x["valid_activations"],
-        "outcome": extra["outcome"],
-        "final_connectivity": extra["final_connectivity"],
-        "theorem_2_3_3": extra["theorem_2_3_3"],
-        "final_mapping": extra.get("final_mapping", [int(p) + 1 for p in x["final_points"]]),
         "n_robots_start": out.n_robots_start,
         "n_robots_end": int(x["final_uids"].size),
         "events_applied": out.events_applied,
         "dynamics": sim.dynamics.describe(),
         "safety_interventions": out.safety_interventions,
-        "reference_method": extra["reference_method"],
         "wall_time_s": out.wall_time_s,
     }
-    for key in ("min_body_gap", "collision_steps", "reached", "time_to_goal", "recoveries"):
+    for key in ("min_body_gap", "collision_steps"):
         if key in summ:
-            metrics[key] = summ[key]
-    for key in LEADER_FOLLOWER_KEYS:
-        if key in summ:
-            metrics[key] = summ[key]
-    if "lattice_defects" in extra:
-        metrics["lattice_defects"] = extra["lattice_defects"]
+            values[key] = summ[key]
+    values.update(objective.metrics(scenario, sim, out, summ))
+    metrics = {k: values.pop(k) for k in KEY_ORDER if k in values}
+    metrics.update(values)
     out.recording.meta.update(start=sim.start.tolist())
-    return RunResult(metrics=metrics, recording=out.recording, start=sim.start)
-
-
-def _no_formation_metrics(path_lengths: np.ndarray, summ: dict[str, Any]) -> dict[str, Any]:
-    """The assignment keys of the summary for a run without a formation (all null)."""
-    outcome = "goal-reached" if summ.get("reached") else "not-reached"
-    return {
-        "one_to_one": False,
-        "formation_error": None,
-        "shape_error": None,
-        "total_path_length": float(path_lengths.sum()),
-        "reference_path_length": None,
-        "path_ratio": None,
-        "reference_method": None,
-        "final_connectivity": None,
-        "theorem_2_3_3": None,
-        "outcome": outcome if "reached" in summ else "ended",
-    }
+    return RunResult(metrics=metrics, recording=out.recording, start=sim.start, objective=objective)
 
 
 def _round(t: float | None) -> float | None:

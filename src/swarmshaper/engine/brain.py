@@ -22,7 +22,7 @@ hidden state on the brain.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -136,10 +136,11 @@ class Brain(ABC):
     payload: ClassVar[str | None] = None
     #: what the robot's claim is (``"map point"``), or None
     claims: ClassVar[str | None] = None
-    #: the objective a scenario must give: ``"map"`` (a finite objective map D,
-    #: Chapters 2 and 4), ``"lattice"`` (a scalable formation, Chapter 3) or
-    #: ``"none"`` (e.g. a path to follow)
-    objective: ClassVar[str] = "none"
+    #: the kind of objective the brain serves, a name in
+    #: :data:`swarmshaper.objectives.OBJECTIVES`: ``"map"`` (a finite objective
+    #: map D, Chapters 2 and 4), ``"lattice"`` (a scalable formation, Chapter 3),
+    #: ``"corners"`` (Chapter 5) or ``"goal"`` (a path to follow, Chapter 6)
+    objective: ClassVar[str] = "goal"
     #: extra sensors the brain needs besides the neighbour sensor
     sensors: ClassVar[tuple[str, ...]] = ()
     #: safety stages always run after this brain (before the scenario's own)

@@ -12,16 +12,17 @@ Data path of one step (files in :mod:`swarmshaper.engine`):
    (``brain.py``);
 3. the safety stages filter them, in order (``safety/``); velocity commands
    for wheeled robots pass the adapter (``adapters.py``);
-4. the measures observe the step (``measure.py``, :mod:`swarmshaper.measures`),
-   the recorder records it (``recorder.py``) and the stop rule is checked
-   (``stop.py``);
+4. the measures observe the step (``measure.py``; the run's builder chooses
+   them by name, the engine imports none), the recorder records it
+   (``recorder.py``) and the stop rule is checked (``stop.py``);
 5. the plant moves the robots (``plant.py``, ``dynamics/``), team events due
    by the new time are applied (``events.py``, ``world.py``), and the next
    step's views are sensed.
 
 ``run()``, the runner, the CLI and the experiments are thin drivers of this
 stepper; anything else (a Python user, a learning environment, a lab bridge)
-can drive it too, and can replace the plant or override commands.
+can drive it too, and can replace the plant or override commands (before
+the safety stages and the adapter, like a brain's own).
 """
 
 from __future__ import annotations
@@ -41,7 +42,14 @@ from swarmshaper.engine.dynamics import Dynamics
 from swarmshaper.engine.dynamics.single_integrator import SingleIntegrator
 from swarmshaper.engine.events import Join, Leave, TeamEvent
 from swarmshaper.engine.localview import LocalView, ViewBatch
-from swarmshaper.engine.measure import Frame, Measure
+from swarmshaper.engine.measure import (
+    DEFAULT_MEASURES,
+    MEASURES,
+    Frame,
+    Measure,
+    MeasureFactory,
+    MeasureSetup,
+)
 from swarmshaper.engine.plant import Plant, SimulatedPlant
 from swarmshaper.engine.recorder import Recorder, Recording
 from swarmshaper.engine.safety import SafetyStage
@@ -142,7 +150,8 @@ class Simulation:
     comms, engine, stop
         Parameters.
     formation
-        ``(m, 2)`` objective map for the assignment measures (map-point brains).
+        ``(m, 2)`` the objective's points, stored with the recording for its
+        viewers (a map of points; ``(0, 2)`` for other objectives).
     dynamics
         The dynamics plug-in (default: single integrator (2.1)).
     plant
@@ -160,7 +169,13 @@ class Simulation:
     sensors
         Extra sensors (besides those the brains declare).
     measures
-        Extra measures (the standard ones are always present).
+        The run's measures, in order: names in
+        :data:`~swarmshaper.engine.measure.MEASURES` or factories, each
+        called with a :class:`~swarmshaper.engine.measure.MeasureSetup`
+        whenever the run (re)starts; None:
+        :data:`~swarmshaper.engine.measure.DEFAULT_MEASURES`.  The scenario
+        builder passes the standard set with the objective's; the brains'
+        ``extra_measures`` follow.
     role_brains
         Brains for particular roles, by role name.
     stage_factory
@@ -170,10 +185,18 @@ class Simulation:
         ``(n,)`` each starting robot's first claim, instead of its brain's
         :meth:`~swarmshaper.engine.brain.Brain.arrive` (robots deployed with a
         known assignment).
-    lattice
-        A scalable formation (Chapter 3), for the lattice measures.
+    objective
+        The run's resolved objective (opaque to the engine; the measures'
+        factories read it from their setup).
     meta
         Facts stored with the recording.
+    progress
+        Called as ``progress("init", done, total)`` while the robots' first
+        claims are made (the Initialisation (2.9) of a large team takes a
+        while).
+
+    The run is set up (every robot's first claim, its memory) once, here;
+    :meth:`reset` restarts it.
     """
 
     def __init__(
@@ -197,12 +220,13 @@ class Simulation:
         headings: np.ndarray | None = None,
         arena: tuple[float, float, float, float] | None = None,
         sensors: Sequence[Sensor] = (),
-        measures: Sequence[Measure] = (),
+        measures: Sequence[MeasureFactory | str] | None = None,
         role_brains: Mapping[str, Brain] | None = None,
         stage_factory: Callable[[str], SafetyStage] | None = None,
         initial_claims: np.ndarray | None = None,
-        lattice: Any = None,
+        objective: Any = None,
         meta: dict[str, Any] | None = None,
+        progress: Progress | None = None,
     ) -> None:
         self.start = np.array(start, dtype=float).reshape(-1, 2)
         self.sensing = sensing
@@ -210,7 +234,7 @@ class Simulation:
         self.engine = engine or EngineParams()
         self.stop_params = stop or StopParams()
         self.formation = np.empty((0, 2)) if formation is None else np.asarray(formation, float)
-        self.lattice = lattice
+        self.objective = objective
         self.dynamics = dynamics or SingleIntegrator()
         self._plant_given = plant
         self.adapter = adapter
@@ -230,7 +254,10 @@ class Simulation:
         )
         self.arena = arena
         self.meta = dict(meta or {})
-        self._extra_measures = list(measures)
+        self._measure_factories = [
+            MEASURES.get(m) if isinstance(m, str) else m
+            for m in (DEFAULT_MEASURES if measures is None else measures)
+        ]
         self._stage_factory = stage_factory
         role_brains = dict(role_brains or {})
         self._brains_by_role = {role_code(k): v for k, v in role_brains.items()}
@@ -268,7 +295,7 @@ class Simulation:
         seq = rng.bit_generator.seed_seq
         self._bitgen = type(rng.bit_generator)
         self._seed = (seq.entropy, seq.spawn_key, seq.pool_size)
-        self.reset()
+        self.reset(progress)
 
     # -- construction from a scenario ------------------------------------------------
     @classmethod
@@ -288,7 +315,12 @@ class Simulation:
 
     # -- reset -------------------------------------------------------------------------
     def reset(self, progress: Progress | None = None) -> None:
-        """Restart the run from the start (same seed: the same run)."""
+        """Restart the run from the start (same seed: the same run).
+
+        The constructor has already set the run up: a driver steps a new
+        :class:`Simulation` straight away, and calls ``reset()`` only to run
+        it again (each call redoes the Initialisation (2.9)).
+        """
         ent, key, pool = self._seed
         root = np.random.SeedSequence(ent, spawn_key=key, pool_size=pool)
         # the first three streams keep the order of swarmshaper 0.1 (same runs)
@@ -307,6 +339,7 @@ class Simulation:
         self.world.add_objects("memory", lambda: None)
         self.world.add_column("needs_memory", False, bool)
         self.world.add_column("arrived", False, bool)
+        self.world.add_column("path_length", 0.0)
         self._start_of: dict[int, np.ndarray] = {}
         self.channel = Channel(self.comms, self.sensing.range)
         self.tracker = None if self.uses_comms else Tracker()
@@ -330,6 +363,7 @@ class Simulation:
         #: the commands of the last step: to the plant, and the velocities after safety
         self.last_command: np.ndarray | None = None
         self.last_velocity: np.ndarray | None = None
+        self.last_brain_command: np.ndarray | None = None
         self.n_robots_start = n0
         self._wall0 = time.perf_counter()
         self._apply_events(0.0)
@@ -385,34 +419,22 @@ class Simulation:
         return SAFETY.get(name)(ctx)
 
     def _build_measures(self) -> None:
-        from swarmshaper.measures import (
-            AssignmentMeasure,
-            BodiesMeasure,
-            ConnectivityMeasure,
-            ControlEdgeMeasure,
-            ControlMeasure,
-            LatticeMeasure,
-            PathMeasure,
-            RecoveryMeasure,
+        setup = MeasureSetup(
+            world=self.world,
+            stop=self.stop_params,
+            objective=self.objective,
+            sensing_range=float(self.sensing.range),
+            arena=self.arena,
+            before={},
         )
-
-        p = self.stop_params
-        connectivity = ConnectivityMeasure()
-        ms: list[Measure] = [ControlMeasure(), connectivity]
-        objective: Measure | None = None
-        if self.formation.shape[0] and any(g.brain.claims == "map point" for g in self._groups):
-            objective = AssignmentMeasure(self.formation, p.tolerance, p.force_threshold)
-        elif self.lattice is not None:
-            objective = LatticeMeasure(self.lattice, p.tolerance, connectivity)
-        if objective is not None:
-            ms += [objective, RecoveryMeasure(objective)]
-        ms += [BodiesMeasure(), ControlEdgeMeasure(p.edge_threshold)]
-        self.paths = PathMeasure(self.world)
-        ms.append(self.paths)
+        built: dict[str, Measure] = {}
+        for factory in self._measure_factories:
+            m = factory(dataclasses.replace(setup, before=dict(built)))
+            built[m.name] = m
         for g in self._groups:
-            ms += g.brain.extra_measures()
-        ms += self._extra_measures
-        self._measures = {m.name: m for m in ms}
+            for m in g.brain.extra_measures():
+                built[m.name] = m
+        self._measures = built
 
     def _view_of_row(self, r: int, brain: Brain | None = None) -> LocalView:
         """Row r's view of the prepared batch, with the sensors its brain receives."""
@@ -609,15 +631,23 @@ class Simulation:
                 g.workspace.changed = np.union1d(g.workspace.changed, need)
 
     # -- one step ----------------------------------------------------------------------
-    def step(self, commands: Mapping[int, np.ndarray] | None = None) -> StepInfo:
+    def step(
+        self, commands: Mapping[int, np.ndarray] | None = None, *, bypass_safety: bool = False
+    ) -> StepInfo:
         """Advance the run by one step.
 
         Parameters
         ----------
         commands
             Optional commands by uid that replace the brains' commands for
-            those robots this step (in the dynamics' command space: velocities
-            or wheel speeds), for policies driven from outside.
+            those robots this step, for policies driven from outside.  They
+            are in the robot's brain's command space (velocities, or wheel
+            speeds for a wheel brain) and take the brain's place: the safety
+            stages filter them and the adapter turns velocities into wheel
+            speeds, as for the brain's own commands.
+        bypass_safety
+            True: the given commands skip the safety stages (they still pass
+            the adapter).  For a caller that does its own safety, explicitly.
         """
         if self.done:
             raise RuntimeError("the run has ended; reset() to run it again")
@@ -631,14 +661,16 @@ class Simulation:
         if k > 0:
             self._decide(links, batch)
             self._broadcast()
-        velocity, command, reports = self._control(batch)
+        override = None
         if commands:
-            uids = np.fromiter(commands.keys(), dtype=np.int64)
+            uids = np.fromiter(commands.keys(), dtype=np.int64, count=len(commands))
             rows = w.rows_of(uids)
-            command = command.copy()
-            command[rows] = np.array([commands[int(u)] for u in uids], dtype=float)
-            if velocity is not None and self.dynamics.command == "velocity":
-                velocity = command
+            vals = np.array([commands[int(u)] for u in uids], dtype=float).reshape(-1, 2)
+            if not np.all(np.isfinite(vals)):
+                raise ValueError("commands: every command must be finite")
+            order = np.argsort(rows)
+            override = (rows[order], vals[order], bool(bypass_safety))
+        velocity, command, reports = self._control(batch, override)
         self.last_command, self.last_velocity = command, velocity
         frame = Frame(self.t, k, w, links, command, velocity, self._claims, reports)
         series: dict[str, float] = {"step_times": self.t, "n_alive": w.n}
@@ -655,6 +687,8 @@ class Simulation:
         else:
             old = w.positions.copy()
             self.plant.apply(w, command, self.dt)
+            d = w.positions - old
+            w.column("path_length")[:] += np.sqrt(np.einsum("ij,ij->i", d, d))
             for m in self._measures.values():
                 m.moved(w, old)
             self.step_index = k + 1
@@ -731,7 +765,11 @@ class Simulation:
             if changed:
                 g.workspace.changed = np.union1d(g.workspace.changed, changed).astype(np.intp)
 
-    def _control(self, batch: ViewBatch):
+    def _control(self, batch: ViewBatch, override=None):
+        """Every robot's command: brain, external override, safety stages, adapter.
+
+        ``override``: ``(rows, commands, bypass)`` from :meth:`step`, rows sorted.
+        """
         w = self.world
         n = w.n
         memories = w.objects("memory")
@@ -740,6 +778,8 @@ class Simulation:
             np.zeros((n, 2)) if any(g.brain.command == "velocity" for g in self._groups) else None
         )
         command = np.zeros((n, 2))
+        #: the brains' own commands this step, before any external override
+        self.last_brain_command = np.zeros((n, 2))
         reports: dict[str, float] = {}
         for g in self._groups:
             rows = self._group_rows(g)
@@ -753,19 +793,37 @@ class Simulation:
             u = np.asarray(g.brain.control(sub, mems, g.workspace), dtype=float).reshape(-1, 2)
             g.workspace.changed = np.empty(0, dtype=np.intp)
             reports.update(g.workspace.reports)
+            self.last_brain_command[slice(None) if rows is None else rows] = u
+            mine = given = None
+            if override is not None:  # an external policy takes the brain's place
+                o_rows, o_vals, bypass = override
+                if rows is None:
+                    mine, given = o_rows, o_vals
+                else:
+                    hit = np.isin(o_rows, rows)
+                    mine, given = np.searchsorted(rows, o_rows[hit]), o_vals[hit]
+                u = u.copy()
+                u[mine] = given
+                if not bypass:
+                    mine = None
             kind = g.brain.command
             for s in g.stages:
                 if s.acts_on == kind:
                     u = self._apply_stage(s, sub, u, g.workspace.reports)
+            if mine is not None:  # bypass_safety: the given commands as given
+                u[mine] = given
             sel = slice(None) if rows is None else rows
             if kind == "velocity":
                 velocity[sel] = u
                 if wheeled:
                     head = self.dynamics.heading(w.state)
                     u = self.adapter(u, head if rows is None else head[rows])
+                    adapted = u[mine].copy() if mine is not None else None
                     for s in g.stages:
                         if s.acts_on == "wheels":
                             u = self._apply_stage(s, sub, u, g.workspace.reports)
+                    if mine is not None:
+                        u[mine] = adapted
             command[sel] = u
         return velocity, command, reports
 
@@ -880,6 +938,6 @@ class Simulation:
                 "final_uids": w.uid.copy(),
                 "valid_activations": valid,
                 "start_positions": self.start_positions(w.uid),
-                "path_lengths": self.paths.lengths(w),
+                "path_lengths": w.column("path_length").copy(),
             },
         )

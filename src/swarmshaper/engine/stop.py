@@ -50,11 +50,12 @@ STOP_RULES: Registry[StopRule] = Registry("stop rule", "stop.rule")
 
 @STOP_RULES.register("converged")
 def _converged_at_rest(m: Mapping[str, Any], p: StopParams) -> bool:
-    """The formation is reached (one-to-one within tolerance for a map; every
-    link in Upsilon, connected, for a lattice; every follower at its corner
-    for leader-follower teams) and every robot is at rest."""
-    a = m.get("assignment") or m.get("lattice") or m.get("leader_follower")
-    return a is not None and a.converged and m["control"].max <= p.rest_speed
+    """The objective is reached, as the measures that judge it say (for a map,
+    one-to-one within tolerance; for a lattice, every link in Upsilon,
+    connected; for leader-follower teams, every follower at its corner; for a
+    goal, every robot there), and every robot is at rest."""
+    judges = [x for x in m.values() if getattr(x, "judges", False)]
+    return bool(judges) and all(j.converged for j in judges) and m["control"].max <= p.rest_speed
 
 
 @STOP_RULES.register("thesis-ch2")

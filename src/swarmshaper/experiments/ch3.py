@@ -277,7 +277,6 @@ def _thesis_one(args: tuple[str, int, str, float, int]) -> dict[str, Any]:
     if record:
         sc = _recorded(sc, record)
     sim = build_simulation(sc)
-    sim.reset()
     res = result_of(sc, sim, sim.run())
     row = {"protocol": protocol, "seed": seed, "rule": rule}
     row |= {k: res.metrics.get(k) for k in _KEYS}

@@ -165,7 +165,7 @@ def _final_kappa(res: Any, sc: Any) -> np.ndarray:
     a, b = rec.sample_offsets[last], rec.sample_offsets[last + 1]
     uid = rec.sample_uid[a:b]
     kappa, _, _ = corner_errors(
-        rec.sample_pos[a:b], rec.uid_role[uid], sc.corners, sc.sensing.range
+        rec.sample_pos[a:b], rec.uid_role[uid], sc.objective.corners, sc.sensing.range
     )
     return kappa
 
@@ -182,7 +182,7 @@ def escort(out: Path, video: bool = False) -> tuple[dict[str, Any], list[Path]]:
     sc = load_scenario(_example("ch5-escort.toml"))
     res = run(sc)
     m = res.metrics
-    motion = sc.leader_motion
+    motion = sc.objective.motion
     fig, ax = plt.subplots(figsize=(11, 9), constrained_layout=True)
     plot_discs(motion.obstacles, ax=ax)
     ax.plot(motion.path[:, 0], motion.path[:, 1], "--", color="tab:red", lw=0.8, label="planned")

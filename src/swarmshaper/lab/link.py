@@ -147,6 +147,14 @@ class CommandLink:
         self._pending[(robot, seq)] = now
         return True
 
+    def ready_at(self) -> float | None:
+        """The clock time from which every robot may take a command again under
+        ``rate_hz`` (the latest robot's last send plus the interval), or None
+        before the first command."""
+        if not self._last_sent:
+            return None
+        return max(self._last_sent.values()) + self.min_interval
+
     def send_wheels(self, robot: int, left: float, right: float) -> bool:
         """Send one command (clipped; dropped when faster than ``rate_hz``)."""
         now = self.clock()

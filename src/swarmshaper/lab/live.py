@@ -73,10 +73,13 @@ class Pacer:
     frame_wait
         At a tick with no new frame from a live source, how long to wait for
         one, as a share of the period (then the step goes on without).
-    min_send_interval
-        The link's rate limit (s between two commands to a robot): a send
+    ready_at
+        The link's clock time from which every robot may take its next
+        command under the link's rate limit (:meth:`UdpLink.ready_at`): a send
         that would come sooner (a quick step after a slow one) waits for it,
         rather than being dropped by the link (``send_waits`` counts them).
+        It is the latest robot's, so a send loop that reached the last robot
+        later in the previous step than in this one cannot have it dropped.
     """
 
     def __init__(
@@ -87,11 +90,10 @@ class Pacer:
         poll=None,
         poll_every=0.005,
         frame_wait=FRAME_WAIT,
-        min_send_interval=0.0,
+        ready_at=None,
     ) -> None:
         self.frames = frames
-        self.min_send_interval = float(min_send_interval)
-        self._last_send: float | None = None
+        self.ready_at = ready_at
         self.send_waits = 0
         self.frame_wait = float(frame_wait)
         self.clock = clock
@@ -133,12 +135,12 @@ class Pacer:
 
     def before_send(self) -> None:
         """Called by the plant just before the commands go out."""
-        if self._last_send is not None:
-            until = self._last_send + self.min_send_interval + 1e-4
-            if self.clock() < until:
-                self.send_waits += 1
-                self._wait(until)
-        self._last_send = self.clock()
+        if self.ready_at is None:
+            return
+        until = self.ready_at()
+        if until is not None and self.clock() < until + 1e-4:
+            self.send_waits += 1
+            self._wait(until + 1e-4)
 
     def _wait(self, until: float) -> None:
         while True:
@@ -278,20 +280,17 @@ def run_live(
         last, startup_frames, t_seen = _wait_for_robots(
             cfg, frames, tracker, h, dictionary, marker_of, clock
         )
-        pacer = Pacer(frames, clock, sleep, poll=link.poll, min_send_interval=link.min_interval)
+        pacer = Pacer(frames, clock, sleep, poll=link.poll, ready_at=link.ready_at)
         t0 = clock()  # the poses' time stamps go on from the start-up's
         plant = LabPlant(
             link, pacer, h, tracker, marker_of, dictionary, clock=lambda: t_seen + clock() - t0
         )
-        sim = build_simulation(sc, plant=plant)
-        uid = sim.world.uid.tolist()
-        start = np.array([[last[marker_of[int(u)]].x, last[marker_of[int(u)]].y] for u in uid])
-        heading = np.array([last[marker_of[int(u)]].heading for u in uid])
-        # start from the measured poses, wheels at rest, not from the scenario's start
-        # (the Simulation's start and headings are what its reset() builds the world from)
-        sim.start = start
-        sim._headings0 = heading
-        sim.reset()
+        # start from the measured poses, wheels at rest, not from the scenario's start:
+        # the team's uids are 0..N-1 in order (the objective's extra roles first)
+        uid = range(sc.n_robots + sc.objective.extra_robots)
+        start = np.array([[last[marker_of[u]].x, last[marker_of[u]].y] for u in uid])
+        heading = np.array([last[marker_of[u]].heading for u in uid])
+        sim = build_simulation(sc, plant=plant, team_start=start, team_headings=heading)
         link.resume(robots)
         t_max = sim.stop_params.t_max
         wall0 = clock()

@@ -343,7 +343,6 @@ def run_emulated(cfg: LabConfig, progress=None) -> Any:
             link, step_and_frame, h, tracker, marker_of, dictionary, truth=lambda: lab.poses
         )
         sim = build_simulation(sc, plant=plant)
-        sim.reset()
         out = sim.run(progress)
         result = result_of(sc, sim, out)
         metrics = result.metrics

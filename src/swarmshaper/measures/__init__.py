@@ -11,14 +11,18 @@
     whether the sensing graph stayed connected.
 ``bodies``
     minimum separation between robots (centres and bodies) and collisions.
-``paths``
-    the distance each robot travelled.
 ``lattice``
     convergence to a scalable formation (Chapter 3): edges in Upsilon,
     defects, the best-fitting lattice.
 ``recovery``
     whether, and how fast, the team re-converged after each join or leave.
+``leader_follower``
+    cornering errors, collisions, border violations and tracking (Chapter 5).
 
+Each registers a factory under its name in
+:data:`swarmshaper.engine.measure.MEASURES`; a run's builder picks them by
+name (the standard set, then its objective's).  The distance each robot
+travelled is the engine's own bookkeeping (the world's ``path_length``).
 Measures are omniscient and never steer a run; stop rules read them.
 """
 
@@ -27,7 +31,7 @@ from swarmshaper.measures.bodies import BodiesMeasure
 from swarmshaper.measures.connectivity import ConnectivityMeasure, is_connected
 from swarmshaper.measures.control import ControlEdgeMeasure, ControlMeasure
 from swarmshaper.measures.lattice import LatticeMeasure, RecoveryMeasure
-from swarmshaper.measures.paths import PathMeasure
+from swarmshaper.measures.leader_follower import LeaderFollowerMeasure
 
 __all__ = [
     "AssignmentMeasure",
@@ -36,7 +40,7 @@ __all__ = [
     "ControlEdgeMeasure",
     "ControlMeasure",
     "LatticeMeasure",
-    "PathMeasure",
+    "LeaderFollowerMeasure",
     "RecoveryMeasure",
     "is_connected",
 ]

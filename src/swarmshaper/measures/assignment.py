@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarmshaper.engine.measure import Frame, Measure
+from swarmshaper.engine.measure import MEASURES, Frame, Measure, MeasureSetup
 
 __all__ = ["AssignmentMeasure", "formation_error"]
 
@@ -50,6 +50,7 @@ class AssignmentMeasure(Measure):
     """
 
     name = "assignment"
+    judges = True
 
     def __init__(self, D: np.ndarray, tolerance: float, force_threshold: float) -> None:
         self.D = D
@@ -92,3 +93,10 @@ class AssignmentMeasure(Measure):
 
     def summary(self):
         return {"t_m": self.t_m, "t_s": self.t_s, "t_converged": self.t_converged}
+
+
+@MEASURES.register("assignment")
+def _assignment(setup: MeasureSetup) -> AssignmentMeasure:
+    """The map objective's judge: the objective's points, the stop tolerances."""
+    D = np.asarray(setup.objective.points, dtype=float)
+    return AssignmentMeasure(D, setup.stop.tolerance, setup.stop.force_threshold)

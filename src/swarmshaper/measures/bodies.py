@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from swarmshaper.engine.measure import Frame, Measure
+from swarmshaper.engine.measure import MEASURES, Frame, Measure
 
 __all__ = ["BodiesMeasure"]
 
@@ -60,3 +60,6 @@ class BodiesMeasure(Measure):
             out["min_body_gap"] = float(self.min_body_gap)
             out["collision_steps"] = int(self.collision_steps)
         return out
+
+
+MEASURES.register("bodies")(lambda setup: BodiesMeasure())

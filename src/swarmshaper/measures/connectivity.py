@@ -6,7 +6,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-from swarmshaper.engine.measure import Frame, Measure
+from swarmshaper.engine.measure import MEASURES, Frame, Measure
 
 __all__ = ["ConnectivityMeasure", "is_connected"]
 
@@ -89,3 +89,6 @@ class ConnectivityMeasure(Measure):
 
     def summary(self):
         return {"connected_throughout": bool(self.throughout)}
+
+
+MEASURES.register("connectivity")(lambda setup: ConnectivityMeasure())

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarmshaper.engine.measure import Frame, Measure
+from swarmshaper.engine.measure import MEASURES, Frame, Measure, MeasureSetup
 
 __all__ = ["ControlMeasure", "ControlEdgeMeasure"]
 
@@ -65,3 +65,11 @@ class ControlEdgeMeasure(Measure):
 
     def summary(self):
         return {} if self.average_edge is None else {"t_s_edges": self.t_below}
+
+
+MEASURES.register("control")(lambda setup: ControlMeasure())
+
+
+@MEASURES.register("control_edges")
+def _control_edges(setup: MeasureSetup) -> ControlEdgeMeasure:
+    return ControlEdgeMeasure(setup.stop.edge_threshold)

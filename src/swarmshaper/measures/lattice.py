@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmshaper.engine.measure import Frame, Measure
+from swarmshaper.engine.measure import MEASURES, Frame, Measure, MeasureSetup
 
 __all__ = ["LatticeMeasure", "RecoveryMeasure", "link_lattice_errors"]
 
@@ -75,6 +75,7 @@ class LatticeMeasure(Measure):
     """
 
     name = "lattice"
+    judges = True
 
     def __init__(self, formation: Any, tolerance: float, connectivity: Measure) -> None:
         self.formation = formation
@@ -162,3 +163,18 @@ class RecoveryMeasure(Measure):
 
     def summary(self) -> dict[str, Any]:
         return {"recoveries": [dict(e) for e in self.events]}
+
+
+@MEASURES.register("lattice")
+def _lattice(setup: MeasureSetup) -> LatticeMeasure:
+    """The lattice objective's judge; reads the ``connectivity`` measure built before it."""
+    return LatticeMeasure(
+        setup.objective.lattice, setup.stop.tolerance, setup.before["connectivity"]
+    )
+
+
+@MEASURES.register("recovery")
+def _recovery(setup: MeasureSetup) -> RecoveryMeasure:
+    """Re-convergence after team events, as the judge built before it says."""
+    judge = next(m for m in setup.before.values() if m.judges)
+    return RecoveryMeasure(judge)

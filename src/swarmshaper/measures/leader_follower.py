@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from swarmshaper.engine.measure import Frame, Measure
+from swarmshaper.engine.measure import MEASURES, Frame, Measure, MeasureSetup
 from swarmshaper.engine.world import World, role_code
 from swarmshaper.protocols.ch5_desired import CornerFormation, desired_point, view_angle_error
 
@@ -83,6 +83,25 @@ def corner_errors(
     return kappa, err, ang
 
 
+#: the keys of :meth:`LeaderFollowerMeasure.summary` a run's JSON summary carries
+SUMMARY_KEYS = (
+    "collisions",
+    "collision_pairs",
+    "border_violations",
+    "min_separation",
+    "final_displacement_error",
+    "final_angle_error",
+    "t_formation",
+    "follower_uids",
+    "tracking_error_mean",
+    "tracking_error_max",
+    "tracking_lag",
+    "tracking_lag_s",
+    "tracking_time",
+    "error_series",
+)
+
+
 class LeaderFollowerMeasure(Measure):
     """Cornering errors, collisions, border violations (see the module docstring).
 
@@ -105,6 +124,7 @@ class LeaderFollowerMeasure(Measure):
     """
 
     name = "leader_follower"
+    judges = True
 
     def __init__(
         self,
@@ -311,3 +331,17 @@ class LeaderFollowerMeasure(Measure):
             "displacement": table(self._err),
             "angle": table(self._ang),
         }
+
+
+@MEASURES.register("leader_follower")
+def _leader_follower(setup: MeasureSetup) -> LeaderFollowerMeasure:
+    """The corners objective's judge: its corners, and the leaders' goal when they move."""
+    o = setup.objective
+    motion = o.motion
+    return LeaderFollowerMeasure(
+        o.corners,
+        setup.sensing_range,
+        setup.arena,
+        goal=None if motion is None else motion.goal,
+        goal_tolerance=0.0 if motion is None else motion.goal_tolerance,
+    )

@@ -140,6 +140,7 @@ def _follow_on_engine(
     the engine's two-wheeled model (6.1) and the ``goal-reached`` stop."""
     from swarmshaper.engine.brain import BrainContext
     from swarmshaper.engine.dynamics.two_wheeled import TwoWheeled
+    from swarmshaper.engine.measure import DEFAULT_MEASURES
     from swarmshaper.engine.sensors.neighbours import SensingParams
     from swarmshaper.engine.simulation import EngineParams, Simulation
     from swarmshaper.engine.stop import StopParams
@@ -158,7 +159,7 @@ def _follow_on_engine(
         engine=EngineParams(dt=params.tau, record_every=1),
         stop=StopParams(rule="goal-reached", t_max=n_steps * params.tau),
         dynamics=dyn,
-        measures=[goal_m],
+        measures=[*DEFAULT_MEASURES, lambda setup: goal_m],  # one run: the goal read after
         meta={"scenario": "path-following", "protocol": brain.name, **(scene or {})},
     )
     out = sim.run()

@@ -144,6 +144,7 @@ class GoalMeasure(Measure):
     target points per step (of the first robot)."""
 
     name = "goal"
+    judges = True
 
     def __init__(self, goal: np.ndarray, tolerance: float) -> None:
         self.goal = np.asarray(goal, dtype=float)
@@ -167,6 +168,11 @@ class GoalMeasure(Measure):
         tg = frame.reports.get("follow_targets")
         if tg is not None:
             self.targets.append(np.asarray(tg)[0].copy())
+
+    @property
+    def converged(self) -> bool:
+        """The goal objective is reached: every alive robot has arrived."""
+        return self.reached
 
     def series(self):
         return {"goal_distance": self.distance}

@@ -8,10 +8,12 @@ from swarmshaper.protocols import (  # noqa: F401
     ch3_seeded,
     ch4_arbitrary,
     ch5_leader_follower,
+    ch5_leaders,
     ch6_follow,
 )
 from swarmshaper.protocols.base import (
     PROTOCOLS,
+    ROLE_BRAINS,
     Brain,
     BrainContext,
     Ch2Options,
@@ -19,4 +21,12 @@ from swarmshaper.protocols.base import (
     MapPointBrain,
 )
 
-__all__ = ["PROTOCOLS", "Brain", "BrainContext", "Ch2Options", "Decision", "MapPointBrain"]
+__all__ = [
+    "PROTOCOLS",
+    "ROLE_BRAINS",
+    "Brain",
+    "BrainContext",
+    "Ch2Options",
+    "Decision",
+    "MapPointBrain",
+]

@@ -20,6 +20,7 @@ from swarmshaper.registry import Registry
 
 __all__ = [
     "PROTOCOLS",
+    "ROLE_BRAINS",
     "Brain",
     "BrainContext",
     "Ch2Options",
@@ -30,6 +31,9 @@ __all__ = [
 ]
 
 PROTOCOLS: Registry[type[Brain]] = Registry("protocol", "protocol")
+#: brains of the extra roles an objective brings (Chapter 5's leaders), by name;
+#: not protocols a scenario can name, so kept apart from :data:`PROTOCOLS`
+ROLE_BRAINS: Registry[type[Brain]] = Registry("role brain", "protocol")
 
 
 class Ch2Options(StrictModel):

@@ -46,7 +46,7 @@ from swarmshaper.engine.brain import Brain, BrainContext, Decision, Workspace
 from swarmshaper.engine.localview import LocalView, ViewBatch
 from swarmshaper.engine.world import role_code
 from swarmshaper.options import NonNegative, Positive, StrictModel
-from swarmshaper.protocols.base import PROTOCOLS
+from swarmshaper.protocols.base import PROTOCOLS, ROLE_BRAINS
 from swarmshaper.protocols.ch5_desired import CornerFormation, desired_point, right_of
 
 __all__ = ["Ch5Options", "FollowerMemory", "LeaderFollower", "StationaryLeader", "wheel_command"]
@@ -229,6 +229,7 @@ class LeaderFollower(Brain):
         return out
 
 
+@ROLE_BRAINS.register("ch5-stationary-leader")
 class StationaryLeader(Brain):
     """A leader that stands still (Section 5.7: the leaders remain stationary)."""
 

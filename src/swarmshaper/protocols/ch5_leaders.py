@@ -37,6 +37,7 @@ import numpy as np
 from swarmshaper.engine.brain import Brain, BrainContext, Workspace
 from swarmshaper.engine.localview import ViewBatch
 from swarmshaper.planning.follower import PolylinePath, sample_polyline
+from swarmshaper.protocols.base import ROLE_BRAINS
 
 __all__ = ["LeaderMotion", "LeaderMemory", "PathLeader", "leader_polyline"]
 
@@ -94,6 +95,7 @@ class LeaderMemory:
     arrived: bool = False
 
 
+@ROLE_BRAINS.register("ch5-path-leader")
 class PathLeader(Brain):
     """A leader driving its part of the group's path (see the module docstring)."""
 
