@@ -25,12 +25,13 @@ from swarmshaper.lab.camera import FileFrames, frames  # noqa: E402
 from swarmshaper.lab.cli import lab  # noqa: E402
 from swarmshaper.lab.config import aruco_dictionary, lab_from_dict, load_lab  # noqa: E402
 from swarmshaper.lab.live import Pacer, run_live  # noqa: E402
-from swarmshaper.lab.protocol import RobotReceiver, decode, encode  # noqa: E402
+from swarmshaper.lab.protocol import RobotReceiver, decode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EX = ROOT / "examples"
 REF = {40: (0.05, 0.05), 41: (1.95, 0.05), 42: (1.95, 1.45), 43: (0.05, 1.45)}
 CLIP = 0.03  # [link] max_speed of the open-loop runs (the robots' limit is 0.1 m/s)
+KEY = bytes(range(100, 132))  # the link's key in the runs with test robots
 
 
 def _free_tcp_port() -> int:
@@ -64,15 +65,28 @@ def _write_frames(folder: Path, count: int, robots: bool = True, refs=REF) -> Pa
     return folder
 
 
-def _lab(source, port_base: int, **camera) -> dict:
+def _lab(source, port_base: int, key_file: Path | None = None, **camera) -> dict:
     src = source if isinstance(source, int) else str(source)
+    link = {"port_base": port_base, "max_speed": CLIP}
+    if key_file is not None:
+        link["key_file"] = str(key_file)
     return {
         "camera": {"source": src, "fps": 20.0, "startup_s": 1.0, **camera},
         "markers": {"size_m": 0.07},
         "calibration": {"reference": {str(k): list(v) for k, v in REF.items()}, "frames": 3},
-        "link": {"port_base": port_base, "max_speed": CLIP},
+        "link": link,
         "controller": {"scenario": str(EX / "lab-scenario1.toml")},
     }
+
+
+def _leading_resumes(kinds: list[str]) -> list[str]:
+    """``kinds`` with its session start (one resume, or more if one was slow to be
+    acked on a busy machine) replaced by one ``"resume"``."""
+    k = 0
+    while k < len(kinds) and kinds[k] == "resume":
+        k += 1
+    assert k >= 1, kinds
+    return ["resume"] + kinds[k:]
 
 
 class Robots:
@@ -84,7 +98,7 @@ class Robots:
             s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             s.bind(("127.0.0.1", port_base + i))
             self.socks.append(s)
-        self.receivers = [RobotReceiver(i, watchdog=0.5, max_speed=1.0) for i in range(n)]
+        self.receivers = [RobotReceiver(i, KEY, watchdog=0.5, max_speed=1.0) for i in range(n)]
         self.got: list[list] = [[] for _ in range(n)]
         self._run = True
         self._thread = threading.Thread(target=self._loop, daemon=True)
@@ -98,10 +112,10 @@ class Robots:
             for s in ready:
                 i = self.socks.index(s)
                 data, sender = s.recvfrom(64)
-                self.got[i].append(decode(data))
-                ack = self.receivers[i].receive(data, time.monotonic())
+                self.got[i].append(decode(data, KEY))
+                ack = self.receivers[i].reply(data, time.monotonic())
                 if ack is not None:
-                    s.sendto(encode(ack), sender)
+                    s.sendto(ack, sender)
 
     def close(self) -> None:
         time.sleep(0.1)  # the last stops are on their way
@@ -118,7 +132,9 @@ def still_frames(tmp_path_factory) -> Path:
 
 def test_rehearsal_scenario_1_live_against_lab_emulate(tmp_path):
     """``lab emulate`` in a subprocess (UDP robots, MJPEG stream), the live loop here:
-    real sockets, real time, a real stream decode."""
+    real sockets, real time, a real stream decode.  The lab has no key_file:
+    ``lab emulate`` writes a fresh key beside it, which the live loop reads
+    with --insecure-loopback."""
     base, port = free_port_base(5, start=49300, step=41), _free_tcp_port()
     text = (EX / "lab-live-rehearsal.toml").read_text()
     text = text.replace("port_base = 47000", f"port_base = {base}")
@@ -134,8 +150,11 @@ def test_rehearsal_scenario_1_live_against_lab_emulate(tmp_path):
     )
     try:
         line = emu.stderr.readline()
+        assert line.startswith(f"wrote a fresh link key to {tmp_path / 'lab.key'} (mode 0600)")
+        line = emu.stderr.readline()
         assert line.startswith(f"serving http://127.0.0.1:{port}/stream.mjpg"), line
-        m = run_live(load_lab(lab_file)).metrics
+        assert (tmp_path / "lab.key").stat().st_mode & 0o777 == 0o600
+        m = run_live(load_lab(lab_file), insecure_loopback=True).metrics
     finally:
         emu.send_signal(signal.SIGINT)
         out, err = emu.communicate(timeout=20)
@@ -149,6 +168,7 @@ def test_rehearsal_scenario_1_live_against_lab_emulate(tmp_path):
     # the emulator's robots lose 5 % of the datagrams they read; acks come in ms
     lk = m["link"]
     assert 0.01 < lk["loss"] < 0.12 and lk["acked"] > 100 and lk["malformed"] == 0
+    assert lk["bad_tag"] == 0 and m["resume_acked"] == [0, 1, 2, 3, 4]
     # bounds a loaded machine keeps too (the same run has a 10-14 ms step when idle)
     assert lk["latency_median_ms"] < 100.0
     steps = m["steps"]
@@ -168,7 +188,7 @@ def test_folder_open_loop_commands_are_clipped_and_end_with_the_stop(still_frame
     base = free_port_base(5, start=49500, step=43)
     robots = Robots(base)
     try:
-        m = run_live(lab_from_dict(_lab(still_frames, base))).metrics
+        m = run_live(lab_from_dict(_lab(still_frames, base)), key=KEY).metrics
     finally:
         robots.close()
     assert m["end_reason"] == "source_ended" and m["emulated"] is False
@@ -184,7 +204,7 @@ def test_folder_open_loop_commands_are_clipped_and_end_with_the_stop(still_frame
     assert m["link"]["rate_limited"] == 0  # a quick step after a slow one waits instead
     assert m["stop_acked"] == [0, 1, 2, 3, 4]
     for i, got in enumerate(robots.got):
-        kinds = [g.kind for g in got]
+        kinds = _leading_resumes([g.kind for g in got])
         assert kinds[0] == "resume" and kinds[-3:] == ["stop"] * 3, kinds
         wheels = np.array([(g.left, g.right) for g in got if g.kind == "wheels"])
         assert len(wheels) == 23  # one per step, the last one's step ending the run
@@ -207,8 +227,9 @@ class SlowFrames(FileFrames):
 def test_a_slow_frame_source_counts_overruns(still_frames):
     base = free_port_base(5, start=49700, step=47)
     src = SlowFrames(frames(str(still_frames)))
-    m = run_live(lab_from_dict(_lab(still_frames, base)), source=src).metrics
+    m = run_live(lab_from_dict(_lab(still_frames, base)), source=src, key=KEY).metrics
     assert m["end_reason"] == "source_ended" and m["camera"]["frames"] == 22
+    assert m["resume_acked"] == []  # no robot listens
     # every step but the first finds its tick already past
     assert m["overruns"] >= 21
 
@@ -288,11 +309,15 @@ def _lab_file(tmp_path: Path, name: str, raw: dict) -> Path:
 
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path, still_frames):
+    from swarmshaper.lab.keyfile import write_key
+
     base = free_port_base(5, start=49900, step=53)
     out = tmp_path / "out"
+    key_file = tmp_path / "link.key"
+    write_key(key_file)
 
     def run(name, source, **camera):
-        f = _lab_file(tmp_path, name, _lab(source, base, **camera))
+        f = _lab_file(tmp_path, name, _lab(source, base, key_file, **camera))
         return _fails(["run", f, "--json", "--out", out], out)
 
     assert "camera device 63 cannot be opened" in run("device", 63)
@@ -319,6 +344,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, still_frames):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as hold:
         hold.bind(("127.0.0.1", base + 2))
         assert f"cannot bind 127.0.0.1:{base + 2}" in _fails(["emulate", f], out)
+    assert not (tmp_path / "emulate.key").exists()  # no key written on bad input
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as hold:
         hold.bind(("127.0.0.1", 0))
         hold.listen()
@@ -341,14 +367,14 @@ def test_ctrl_c_ends_the_run_with_the_emergency_stop(still_frames):
     robots = Robots(base)
     try:
         src = InterruptedFrames(frames(str(still_frames)))
-        m = run_live(lab_from_dict(_lab(still_frames, base)), source=src).metrics
+        m = run_live(lab_from_dict(_lab(still_frames, base)), source=src, key=KEY).metrics
     finally:
         robots.close()
     assert m["end_reason"] == "interrupted" and m["stop_acked"] == [0, 1, 2, 3, 4]
     # calibration and start-up took frames 1 and 2; steps on frames 3..7, then Ctrl-C
     assert m["camera"]["frames"] == 5
     for i, got in enumerate(robots.got):
-        kinds = [g.kind for g in got]
+        kinds = _leading_resumes([g.kind for g in got])
         assert kinds == ["resume"] + ["wheels"] * 6 + ["stop"] * 3, (i, kinds)
         assert robots.receivers[i].stopped
 
@@ -364,7 +390,9 @@ def test_a_slow_send_loop_never_has_the_next_step_dropped_by_the_rate_limit():
     def sleep(dt):
         now[0] += dt
 
-    link = CommandLink(port_base=free_port_base(5, start=50400, step=61), rate_hz=20.0, clock=clock)
+    link = CommandLink(
+        port_base=free_port_base(5, start=50400, step=61), rate_hz=20.0, clock=clock, key=KEY
+    )
     try:
         pacer = Pacer(None, clock, sleep, ready_at=link.ready_at)
         pacer.before_send()  # nothing sent yet: no wait

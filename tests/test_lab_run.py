@@ -92,8 +92,12 @@ def test_lab_run_cli_json_and_bad_input(tmp_path):
     for f in ("summary.json", "recording.npz", "trajectories.png", "run.gif"):
         assert (tmp_path / "run" / f).stat().st_size > 0
     assert m["converged"] and m["collisions"] == 0 and "link" in m and "poses" in m
+    assert m["resume_acked"] == [0, 1, 2, 3, 4] and m["link"]["bad_tag"] == 0
     # without --emulate: the live loop, whose camera (device 0 here) cannot be opened
-    p = _cli("lab", "run", lab, "--out", tmp_path / "live")
+    from swarmshaper.lab.keyfile import write_key
+
+    write_key(tmp_path / "lab.key")  # where lab emulate writes one, for --insecure-loopback
+    p = _cli("lab", "run", lab, "--out", tmp_path / "live", "--insecure-loopback")
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
     assert "camera device 0 cannot be opened" in p.stderr and not (tmp_path / "live").exists()
     # a port in use

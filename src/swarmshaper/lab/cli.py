@@ -72,12 +72,22 @@ def poses(frames_source: str, lab_file: Path, as_json: bool, save_calibration: P
     default=None,
     help="Write summary.json, recording.npz, trajectories.png and run.gif here.",
 )
-def run_cmd(lab_file: Path, emulate: bool, as_json: bool, out_dir: Path | None) -> None:
+@click.option(
+    "--insecure-loopback",
+    is_flag=True,
+    help="Without [link] key_file: robots on loopback only, with the key lab emulate "
+    "wrote beside LAB.",
+)
+def run_cmd(
+    lab_file: Path, emulate: bool, as_json: bool, out_dir: Path | None, insecure_loopback: bool
+) -> None:
     """Run the lab loop of LAB.toml: camera, poses, the controller, UDP wheel commands.
 
     Without --emulate: the camera of [camera] source and the robots of [link],
-    on the wall clock (docs/lab.md).  Ctrl-C sends every robot the emergency
-    stop, reports the run so far and exits 130.
+    on the wall clock, every datagram tagged under the key of [link] key_file
+    (docs/lab.md).  With --emulate: emulated robots, a fresh key in memory.
+    Ctrl-C sends every robot the emergency stop, reports the run so far and
+    exits 130.
     """
     from swarmshaper.lab.config import load_lab
     from swarmshaper.lab.run import run_emulated
@@ -92,7 +102,7 @@ def run_cmd(lab_file: Path, emulate: bool, as_json: bool, out_dir: Path | None) 
         else:
             from swarmshaper.lab.live import run_live
 
-            result = run_live(cfg)
+            result = run_live(cfg, insecure_loopback=insecure_loopback)
         m = result.metrics
     except InputError as e:
         _fail(e if e.file is not None or e.field.startswith("--") else e.in_file(str(lab_file)))
@@ -145,20 +155,37 @@ def emulate_cmd(
     """Serve an emulated lab in real time: UDP robots and an MJPEG camera stream.
 
     Rehearse the live loop with no hardware: run `swarmshaper lab run LAB.toml`
-    (without --emulate) with [camera] source the printed stream URL.
+    (without --emulate) with [camera] source the printed stream URL.  The
+    robots hold the key of [link] key_file; without one, a fresh key is
+    written beside LAB (mode 0600; `lab run --insecure-loopback` reads it).
     Stops at --duration, Ctrl-C or SIGTERM (exit 0).
     """
     import signal
     import time
 
     from swarmshaper.lab.config import load_lab
+    from swarmshaper.lab.keyfile import write_key
     from swarmshaper.lab.rehearsal import Rehearsal
+    from swarmshaper.lab.run import emulator_key, lab_setup
 
     try:
         cfg = load_lab(lab_file)
         if port is None:
             port = _url_port(cfg.source) or 8090
-        rh = Rehearsal(cfg, host=host, port=port)
+        key, key_out = emulator_key(cfg, lab_setup(cfg))
+        rh = Rehearsal(cfg, host=host, port=port, key=key)
+        if key_out is not None:  # once the ports are bound: bad input writes nothing
+            try:
+                write_key(key_out, key)
+            except InputError:
+                rh.lab.close()
+                rh.server.server_close()
+                raise
+            click.echo(
+                f"wrote a fresh link key to {key_out} (mode 0600): lab run reads it with "
+                "--insecure-loopback, or give it as [link] key_file",
+                err=True,
+            )
     except InputError as e:
         _fail(e if e.file is not None or e.field.startswith("--") else e.in_file(str(lab_file)))
     n = len(rh.lab.endpoints)

@@ -28,6 +28,7 @@ Other tables (``[link]``, ``[controller]``, ``[emulator]``) belong to
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
@@ -115,6 +116,8 @@ class LabConfig:
         ``lab run``: seconds to wait until every robot's marker has been seen.
     extra
         The other tables, as given.
+    path
+        The file it was read from (None when built from a dict).
     """
 
     source: str | int
@@ -129,6 +132,7 @@ class LabConfig:
     base_dir: Path = Path(".")
     extra: dict[str, Any] = field(default_factory=dict)
     startup_s: float = 5.0
+    path: Path | None = None
 
     def source_path(self) -> str | int:
         """The source with a relative path resolved against the file's folder
@@ -188,6 +192,6 @@ def load_lab(path: str | Path) -> LabConfig:
     """Read and validate a ``LAB.toml``; errors name the file."""
     path = Path(path)
     try:
-        return lab_from_dict(read_toml(path), path.parent)
+        return dataclasses.replace(lab_from_dict(read_toml(path), path.parent), path=path)
     except InputError as e:
         raise (e.in_file(str(path)) if e.file is None else e) from None

@@ -3,7 +3,7 @@ synthetic camera.
 
 Each emulated robot listens for wheel commands on its own loopback port
 (:class:`~swarmshaper.lab.link.RobotEndpoint`, the protocol's robot side
-with its watchdog and stop latch), applies what it accepted ``latency``
+with its tag check, watchdog and stop latch), applies what it accepted ``latency``
 seconds later, and moves by the engine's ``two-wheeled`` model (6.1) with
 its dead zone.  Its marker, along its heading, is drawn into the frames of
 :class:`~swarmshaper.lab.render.FrameCamera` with the calibration markers at
@@ -54,6 +54,9 @@ class EmulatedLab:
     drop
         ``() -> bool``: whether a robot loses the datagram it is reading
         (the link's loss, on the robots' side; None: no loss).
+    key
+        The key the robots share with the controller: they check every
+        datagram's tag (:mod:`swarmshaper.lab.protocol`).
     """
 
     def __init__(
@@ -73,6 +76,7 @@ class EmulatedLab:
         port_base: int,
         rng: np.random.Generator,
         drop=None,
+        key: bytes,
     ) -> None:
         self.t = 0.0
         self.dyn = TwoWheeled(
@@ -102,6 +106,7 @@ class EmulatedLab:
                         max_speed=speed,
                         clock=self._clock,
                         drop=drop,
+                        key=key,
                     )
                 )
         except Exception:

@@ -1,16 +1,21 @@
 """The computer side of the wheel-command link, and emulated robots, over UDP.
 
 :class:`CommandLink` sends each robot its wheel speeds
-(:mod:`swarmshaper.lab.protocol`), clipped to the configured limit and rate
-limited per robot, and reads the robots' acks to report loss and round-trip
-latency.  Robot ``i`` listens on ``port_base + i`` at ``address`` (loopback
-by default).  :class:`RobotEndpoint` is one emulated robot's socket running
+(:mod:`swarmshaper.lab.protocol`), tagged under the key it shares with the
+robots and bound to this run's random nonce, clipped to the configured limit
+and rate limited per robot, and reads the robots' acks to report loss and
+round-trip latency.  A run starts with :meth:`CommandLink.start_session`
+(``resume`` until acked), which is how the robots learn the run's nonce.
+Robot ``i`` listens on ``port_base + i`` at ``address`` (loopback by
+default).  :class:`RobotEndpoint` is one emulated robot's socket running
 :class:`~swarmshaper.lab.protocol.RobotReceiver`: every received packet is
-validated; malformed ones are counted and ignored, never raised.
+validated; malformed, forged and replayed ones are counted and ignored,
+never raised.
 """
 
 from __future__ import annotations
 
+import secrets
 import socket
 import time as _time
 from collections.abc import Callable
@@ -18,7 +23,15 @@ from collections.abc import Callable
 import numpy as np
 
 from swarmshaper.errors import InputError
-from swarmshaper.lab.protocol import Message, RobotReceiver, decode, encode
+from swarmshaper.lab.protocol import (
+    KEY_MIN_BYTES,
+    MESSAGE_SIZE,
+    NONCE_SIZE,
+    Message,
+    RobotReceiver,
+    check,
+    encode,
+)
 
 __all__ = ["CommandLink", "LinkStats", "RobotEndpoint", "session_first_seq"]
 
@@ -32,6 +45,8 @@ class LinkStats:
         self.clipped = 0
         self.acked = 0
         self.malformed = 0
+        self.bad_tag = 0
+        self.other_session = 0
         self.rtt: list[float] = []
 
     @property
@@ -48,6 +63,8 @@ class LinkStats:
             "rate_limited": self.rate_limited,
             "clipped": self.clipped,
             "malformed": self.malformed,
+            "bad_tag": self.bad_tag,
+            "other_session": self.other_session,
             "latency_median_ms": None if not self.rtt else round(1e3 * float(np.median(rtt)), 3),
             "latency_max_ms": None if not self.rtt else round(1e3 * float(rtt.max()), 3),
         }
@@ -103,6 +120,11 @@ class CommandLink:
         Every robot's first sequence number (:func:`session_first_seq` for a
         live run, so that robots that remember the last run's numbers accept
         the new run's without a restart).
+    key
+        The key shared with the robots (at least 16 bytes).
+    nonce
+        This run's nonce (:data:`~swarmshaper.lab.protocol.NONCE_SIZE`
+        bytes); None: drawn from :mod:`secrets`.
     """
 
     def __init__(
@@ -115,9 +137,18 @@ class CommandLink:
         send_filter: Callable[[bytes, tuple], list] | None = None,
         addresses: dict[int, tuple[str, int]] | None = None,
         first_seq: int = 1,
+        *,
+        key: bytes,
+        nonce: bytes | None = None,
     ) -> None:
         if not 1 <= int(first_seq) < 2**32:
             raise ValueError("first_seq must be in 1 .. 2**32 - 1")
+        if len(key) < KEY_MIN_BYTES:
+            raise ValueError(f"the key must be at least {KEY_MIN_BYTES} bytes")
+        self.key = bytes(key)
+        self.nonce = secrets.token_bytes(NONCE_SIZE) if nonce is None else bytes(nonce)
+        if len(self.nonce) != NONCE_SIZE:
+            raise ValueError(f"the nonce must be {NONCE_SIZE} bytes")
         self.first_seq = int(first_seq)
         self.address = address
         self.port_base = int(port_base)
@@ -132,20 +163,20 @@ class CommandLink:
         self._last_sent: dict[int, float] = {}
         self._pending: dict[tuple[int, int], float] = {}
 
-    def _send(self, robot: int, kind: str, left: float = 0.0, right: float = 0.0) -> bool:
+    def _send(self, robot: int, kind: str, left: float = 0.0, right: float = 0.0) -> int:
         now = self.clock()
         seq = self._seq.get(robot, self.first_seq - 1) + 1
         if seq >= 2**32:
             raise OverflowError(f"robot {robot}: the uint32 sequence numbers ran out")
         self._seq[robot] = seq
-        data = encode(Message(kind, robot, seq, now, left, right))
+        data = encode(Message(kind, robot, seq, now, left, right, self.nonce), self.key)
         dest = self.addresses.get(robot, (self.address, self.port_base + robot))
         out = [(data, dest)] if self.send_filter is None else self.send_filter(data, dest)
         for d, to in out:
             self.sock.sendto(d, to)
         self.stats.sent += 1
         self._pending[(robot, seq)] = now
-        return True
+        return seq
 
     def ready_at(self) -> float | None:
         """The clock time from which every robot may take a command again under
@@ -166,7 +197,8 @@ class CommandLink:
         w = np.clip([left, right], -self.max_speed, self.max_speed)
         if w[0] != left or w[1] != right:
             self.stats.clipped += 1
-        return self._send(robot, "wheels", float(w[0]), float(w[1]))
+        self._send(robot, "wheels", float(w[0]), float(w[1]))
+        return True
 
     def emergency_stop(self, robots: list[int], repeats: int = 3) -> dict[int, set[int]]:
         """Stop every robot (sent ``repeats`` times against loss; the robots latch it).
@@ -179,22 +211,74 @@ class CommandLink:
         return seqs
 
     def resume(self, robots: list[int]) -> None:
+        """Send every robot one ``resume`` (no retry; see :meth:`start_session`)."""
         for r in robots:
             self._send(r, "resume")
 
+    def start_session(
+        self, robots: list[int], wait: Callable[[], None], rounds: int = 6, polls: int = 20
+    ) -> list[int]:
+        """Start this run on every robot: ``resume`` (carrying the run's nonce)
+        until the robot acks one.
+
+        A robot accepts the run's other messages only after it accepted this
+        run's ``resume``, so a lost one would leave it out of the run.
+
+        Parameters
+        ----------
+        robots
+            The robots.
+        wait
+            Called between reads of the acks: a short sleep on the wall
+            clock, or the emulated robots reading their sockets.
+        rounds
+            Sends of ``resume`` to a robot that has not acked one yet.
+        polls
+            Reads of the acks (each after one ``wait``) per round.
+
+        Returns
+        -------
+        list of int
+            The robots that acked (all of them, unless some are unreachable,
+            run an older firmware or hold another key).
+        """
+        sent: dict[int, set[int]] = {r: set() for r in robots}
+        acked: set[int] = set()
+        for _ in range(rounds):
+            todo = [r for r in robots if r not in acked]
+            if not todo:
+                break
+            for r in todo:
+                sent[r].add(self._send(r, "resume"))
+            for _ in range(polls):
+                wait()
+                for msg in self.poll():
+                    if msg.seq in sent.get(msg.robot, ()):
+                        acked.add(msg.robot)
+                if acked >= set(robots):
+                    break
+        return sorted(acked)
+
     def poll(self) -> list[Message]:
-        """Read every ack waiting; malformed datagrams are counted and ignored."""
+        """Read every ack waiting; malformed, forged (``bad_tag``) and other runs'
+        (``other_session``) datagrams are counted and ignored."""
         got = []
         while True:
             try:
-                data, _ = self.sock.recvfrom(64)
+                data, _ = self.sock.recvfrom(2 * MESSAGE_SIZE)
             except BlockingIOError:
                 break
             except OSError:
                 break
-            msg = decode(data)
+            msg, why = check(data, self.key)
+            if why == "bad_tag":
+                self.stats.bad_tag += 1
+                continue
             if msg is None or msg.kind != "ack":
                 self.stats.malformed += 1
+                continue
+            if msg.nonce != self.nonce:
+                self.stats.other_session += 1
                 continue
             t0 = self._pending.pop((msg.robot, msg.seq), None)
             if t0 is None:
@@ -215,6 +299,8 @@ class RobotEndpoint:
     ----------
     robot
         Its id; it listens on ``port_base + robot``.
+    key
+        The key shared with the controller.
     watchdog, max_speed
         As :class:`~swarmshaper.lab.protocol.RobotReceiver`.
     drop
@@ -231,8 +317,10 @@ class RobotEndpoint:
         max_speed: float = 1.0,
         clock: Callable[[], float] = _time.monotonic,
         drop: Callable[[], bool] | None = None,
+        *,
+        key: bytes,
     ) -> None:
-        self.receiver = RobotReceiver(robot, watchdog, max_speed)
+        self.receiver = RobotReceiver(robot, key, watchdog, max_speed)
         self.clock = clock
         self.drop = drop
         self.sock = _bind(address, port_base + robot, "link.port_base")
@@ -242,14 +330,14 @@ class RobotEndpoint:
         speeds to apply now (zero after the watchdog)."""
         while True:
             try:
-                data, sender = self.sock.recvfrom(64)
+                data, sender = self.sock.recvfrom(2 * MESSAGE_SIZE)
             except (BlockingIOError, OSError):
                 break
             if self.drop is not None and self.drop():
                 continue
-            ack = self.receiver.receive(data, self.clock())
+            ack = self.receiver.reply(data, self.clock())
             if ack is not None:
-                self.sock.sendto(encode(ack), sender)
+                self.sock.sendto(ack, sender)
         return self.receiver.tick(self.clock())
 
     def close(self) -> None:

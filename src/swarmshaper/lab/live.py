@@ -12,8 +12,10 @@ says.  The run:
    frames;
 3. waits, at most ``[camera] startup_s`` seconds, until every robot's marker
    has been seen, then starts the controller from those measured poses
-   (wheels at rest) and sends every robot ``resume`` (a stop latched by an
-   earlier run is released);
+   (wheels at rest) and starts the session: every robot is sent ``resume``,
+   carrying this run's random nonce, until it acks one (at most 0.6 s; a
+   stop latched by an earlier run is released).  Every datagram is tagged
+   under ``[link] key_file``'s key (:func:`~swarmshaper.lab.run.live_key`);
 4. steps at the controller's period on ``time.monotonic``: send the wheel
    commands, sleep to the next tick, take a frame, extract the poses, write
    them into the world.  A live source gives its newest frame (older
@@ -42,7 +44,7 @@ from swarmshaper.errors import InputError
 from swarmshaper.lab.config import LabConfig
 from swarmshaper.lab.link import session_first_seq
 from swarmshaper.lab.poses import PoseTracker, calibrate, detect_markers, load_homography
-from swarmshaper.lab.run import LabPlant, lab_setup
+from swarmshaper.lab.run import LabPlant, lab_setup, live_key
 
 __all__ = ["Pacer", "run_live"]
 
@@ -238,6 +240,8 @@ def run_live(
     source=None,
     clock=time.monotonic,
     sleep=time.sleep,
+    key: bytes | None = None,
+    insecure_loopback: bool = False,
 ) -> Any:
     """A live lab run of the ``[controller]`` scenario (module docstring).
 
@@ -251,14 +255,20 @@ def run_live(
         A frame source instead of ``[camera] source`` (tests).
     clock, sleep
         The wall clock and its sleep.
+    key
+        The link's key; None: ``[link] key_file``'s (:func:`~swarmshaper.lab.run.live_key`).
+    insecure_loopback
+        Without ``key_file``, run robots that are all on loopback with the
+        key ``lab emulate`` wrote beside the lab file.
 
     Returns
     -------
     RunResult
         The ``simulate`` metrics plus ``link``, ``camera``, ``overruns``,
         ``step_busy_ms``, ``end_reason``, ``stop_acked`` (the robots that
-        acked the emergency stop), ``start_poses``, ``wall_time_s`` and
-        ``emulated`` (false); the recording holds the measured poses.
+        acked the emergency stop), ``resume_acked`` (those that acked the
+        session start), ``start_poses``, ``wall_time_s`` and ``emulated``
+        (false); the recording holds the measured poses.
     """
     from swarmshaper.build import build_simulation
     from swarmshaper.lab.camera import open_source
@@ -267,12 +277,13 @@ def run_live(
     setup = lab_setup(cfg)
     sc, marker_of, dictionary = setup.scenario, setup.marker_of, setup.dictionary
     robots = sorted(marker_of)
+    key = live_key(cfg, setup, insecure_loopback) if key is None else key
     link = None
     stopped = False
     frames = source if source is not None else open_source(cfg.source_path())
     try:
         # numbered from the wall clock: robots that saw an earlier run accept this one
-        link = setup.command_link(clock, first_seq=session_first_seq())
+        link = setup.command_link(clock, key, first_seq=session_first_seq())
         first_wait = max(cfg.startup_s, 1.0)
         h, cal_frames = _calibration(cfg, frames, dictionary, first_wait)
         reference = set(cfg.reference or ())
@@ -291,7 +302,8 @@ def run_live(
         start = np.array([[last[marker_of[u]].x, last[marker_of[u]].y] for u in uid])
         heading = np.array([last[marker_of[u]].heading for u in uid])
         sim = build_simulation(sc, plant=plant, team_start=start, team_headings=heading)
-        link.resume(robots)
+        # the session start: resume, with this run's nonce, until acked (5 ms reads)
+        resume_acked = link.start_session(robots, lambda: sleep(0.005), rounds=6, polls=20)
         t_max = sim.stop_params.t_max
         wall0 = clock()
         pacer.start()
@@ -326,6 +338,7 @@ def run_live(
             "robot_frames_unseen": plant.unseen,
         }
         m["stop_acked"] = stop_acked
+        m["resume_acked"] = resume_acked
         m["overruns"] = pacer.overruns
         m["send_waits"] = pacer.send_waits
         busy = np.array(pacer.busy) if pacer.busy else np.zeros(1)

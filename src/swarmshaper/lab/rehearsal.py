@@ -13,7 +13,9 @@ Three threads: the robots (every ``1 / physics_hz`` s they read their
 sockets, ack, and move), the camera (a frame of the robots' true poses
 every ``1 / fps`` s, JPEG-encoded) and the HTTP server (a thread per
 client).  ``[emulator] loss`` drops that share of the datagrams the robots
-read.  Everything binds to loopback by default.
+read.  Everything binds to loopback by default.  The robots check every
+datagram's tag under the key they share with ``lab run``
+(:func:`~swarmshaper.lab.run.emulator_key`), as real robots do.
 """
 
 from __future__ import annotations
@@ -57,6 +59,9 @@ class Rehearsal:
         How often the robots read their sockets and move.
     jpeg_quality
         The stream's JPEG quality (0-100).
+    key
+        The key the robots share with the controller; None: a fresh one
+        (:attr:`key`).
     """
 
     def __init__(
@@ -66,12 +71,16 @@ class Rehearsal:
         port: int = 8090,
         physics_hz: float = 200.0,
         jpeg_quality: int = 90,
+        key: bytes | None = None,
     ) -> None:
+        from swarmshaper.lab.keyfile import new_key
+
         setup = lab_setup(cfg)
+        self.key = new_key() if key is None else bytes(key)
         self._loss_rng = np.random.default_rng(
             int((cfg.extra.get("emulator") or {}).get("seed", 0)) + 1
         )
-        self.lab, self.emu = emulated_lab(cfg, setup, drop=self._drop)
+        self.lab, self.emu = emulated_lab(cfg, setup, self.key, drop=self._drop)
         self.fps = float(cfg.fps)
         self.physics_dt = 1.0 / float(physics_hz)
         self.quality = int(jpeg_quality)

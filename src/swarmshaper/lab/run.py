@@ -11,7 +11,9 @@ sensors read.  A robot not seen keeps its last measured pose.
 
 With ``--emulate`` (:mod:`swarmshaper.lab.emulator`) the robots and the
 camera are emulated on this machine; the emulator's true poses score the
-measured ones.  The run ends with the stop rule of the controller's
+measured ones.  The link's key is then a fresh one held in memory; a live
+run and ``lab emulate`` take theirs from ``[link] key_file``
+(:func:`live_key`, :func:`emulator_key`).  The run ends with the stop rule of the controller's
 scenario, or its ``t_max``; every robot is then sent the emergency stop.
 """
 
@@ -35,7 +37,9 @@ __all__ = [
     "LabSetup",
     "LinkModel",
     "emulated_lab",
+    "emulator_key",
     "lab_setup",
+    "live_key",
     "robot_addresses",
     "run_emulated",
 ]
@@ -50,6 +54,8 @@ class LinkModel(StrictModel):
     rate_hz: Annotated[Positive, Field(le=1000.0)] = 50.0
     watchdog_s: Positive = 0.5
     max_speed: Positive | None = None
+    #: the key shared with the robots: a file of hex, mode 0600 (relative to LAB.toml)
+    key_file: str | None = None
 
 
 def robot_addresses(link: LinkModel) -> dict[int, tuple[str, int]]:
@@ -217,8 +223,13 @@ class LabSetup:
         """The link's clip limit: ``[link] max_speed``, else the model's wheel limit."""
         return self.link.max_speed or (self.dynamics.max_wheel_speed or 1e9)
 
-    def command_link(self, clock, send_filter=None, first_seq: int = 1):
-        """The :class:`~swarmshaper.lab.link.CommandLink` to the robots."""
+    def robot_hosts(self) -> dict[int, str]:
+        """Every robot's host: its own ``[link] robots`` entry, else ``[link] address``."""
+        return {u: self.addresses.get(u, (self.link.address, 0))[0] for u in self.marker_of}
+
+    def command_link(self, clock, key: bytes, send_filter=None, first_seq: int = 1):
+        """The :class:`~swarmshaper.lab.link.CommandLink` to the robots, tagging
+        under ``key`` with a fresh nonce."""
         from swarmshaper.lab.link import CommandLink
 
         o = self.link
@@ -231,7 +242,67 @@ class LabSetup:
             send_filter=send_filter,
             addresses=self.addresses,
             first_seq=first_seq,
+            key=key,
         )
+
+
+def _key_path(cfg: LabConfig, link: LinkModel) -> Path | None:
+    if link.key_file is None:
+        return None
+    p = Path(link.key_file)
+    return p if p.is_absolute() else cfg.base_dir / p
+
+
+def live_key(cfg: LabConfig, setup: LabSetup, insecure_loopback: bool = False) -> bytes:
+    """The key of a live ``lab run``: ``[link] key_file``'s.
+
+    Without ``key_file`` the run is refused, unless ``insecure_loopback``
+    and every robot is on loopback: then the key is the one ``lab emulate``
+    wrote beside the lab file (:func:`~swarmshaper.lab.keyfile.default_key_path`).
+
+    Raises
+    ------
+    InputError
+        No key, a robot not on loopback, or a bad key file (one line naming
+        the field and the file).
+    """
+    from swarmshaper.lab.keyfile import FIELD, default_key_path, is_loopback, read_key
+
+    path = _key_path(cfg, setup.link)
+    if path is not None:
+        return read_key(path)
+    default = default_key_path(cfg.path or cfg.base_dir / "lab.toml")
+    if not insecure_loopback:
+        raise InputError(
+            FIELD,
+            "a live run needs the robots' key (a file of hex, mode 0600); give key_file, "
+            f"or --insecure-loopback for robots on loopback ({default.name}, by lab emulate)",
+        )
+    for uid, host in sorted(setup.robot_hosts().items()):
+        if not is_loopback(host):
+            field = f"link.robots.{uid}" if uid in setup.addresses else "link.address"
+            raise InputError(
+                field, f"robot {uid} is at {host}: --insecure-loopback drives loopback robots only"
+            )
+    if not default.exists():
+        raise InputError(FIELD, f"not given, and lab emulate wrote no key at {default}")
+    return read_key(default)
+
+
+def emulator_key(cfg: LabConfig, setup: LabSetup) -> tuple[bytes, Path | None]:
+    """The key of ``lab emulate``'s robots, and where to write it.
+
+    With ``[link] key_file``: its key, and None (nothing to write).
+    Without: a fresh key, and the path beside the lab file where the caller
+    writes it (:func:`~swarmshaper.lab.keyfile.write_key`) once the
+    emulator is up, so that bad input writes nothing.
+    """
+    from swarmshaper.lab.keyfile import default_key_path, new_key, read_key
+
+    path = _key_path(cfg, setup.link)
+    if path is not None:
+        return read_key(path), None
+    return new_key(), default_key_path(cfg.path or cfg.base_dir / "lab.toml")
 
 
 def lab_setup(cfg: LabConfig) -> LabSetup:
@@ -272,9 +343,10 @@ def lab_setup(cfg: LabConfig) -> LabSetup:
     return LabSetup(link_o, addresses, sc, probe, marker_of, dictionary)
 
 
-def emulated_lab(cfg: LabConfig, setup: LabSetup, drop=None):
+def emulated_lab(cfg: LabConfig, setup: LabSetup, key: bytes, drop=None):
     """The :class:`~swarmshaper.lab.emulator.EmulatedLab` of ``[emulator]``: the
-    controller's robots at its start poses, on their UDP ports, and the camera."""
+    controller's robots at its start poses, on their UDP ports, holding ``key``,
+    and the camera."""
     from swarmshaper.lab.emulator import EmulatedLab
     from swarmshaper.lab.render import FrameCamera
 
@@ -307,6 +379,7 @@ def emulated_lab(cfg: LabConfig, setup: LabSetup, drop=None):
         port_base=setup.link.port_base,
         rng=np.random.default_rng(emu.seed),
         drop=drop,
+        key=key,
     )
     return lab, emu
 
@@ -315,13 +388,18 @@ def run_emulated(cfg: LabConfig, progress=None) -> Any:
     """An emulated lab run of the ``[controller]`` scenario: a
     :class:`~swarmshaper.runner.RunResult` (the ``simulate`` metrics plus
     ``link``, ``poses``, ``emulated`` and ``final_true_positions``; the
-    recording holds the measured poses the controller used)."""
+    recording holds the measured poses the controller used).
+
+    The link's key is a fresh one held in memory (``[link] key_file`` is not
+    read); the run starts with :meth:`~swarmshaper.lab.link.CommandLink.start_session`."""
     from swarmshaper.build import build_simulation
+    from swarmshaper.lab.keyfile import new_key
     from swarmshaper.runner import result_of
 
     setup = lab_setup(cfg)
     sc, marker_of, dictionary = setup.scenario, setup.marker_of, setup.dictionary
-    lab, emu = emulated_lab(cfg, setup)
+    key = new_key()
+    lab, emu = emulated_lab(cfg, setup, key)
     loss_rng = np.random.default_rng(emu.seed + 1)
 
     def lossy(data, dest):
@@ -329,7 +407,9 @@ def run_emulated(cfg: LabConfig, progress=None) -> Any:
 
     link = None
     try:
-        link = setup.command_link(lambda: lab.t, lossy)
+        link = setup.command_link(lambda: lab.t, key, lossy)
+        # the emulated robots read their sockets between the resends (no time passes)
+        resume_acked = link.start_session(sorted(marker_of), lab.receive, rounds=10, polls=1)
         dets = detect_markers(lab.frame(), dictionary)
         h = calibrate(dets, cfg.reference)
         tracker = PoseTracker(cfg.lost_after, set(marker_of.values()), set(cfg.reference))
@@ -347,6 +427,7 @@ def run_emulated(cfg: LabConfig, progress=None) -> Any:
         result = result_of(sc, sim, out)
         metrics = result.metrics
         metrics["link"] = link.stats.summary()
+        metrics["resume_acked"] = resume_acked
         metrics["poses"] = plant.errors.summary()
         metrics["emulated"] = True
         true_final = lab.poses
