@@ -33,7 +33,7 @@ import numpy as np
 import scipy
 
 from swarmshaper import formations as fm
-from swarmshaper.analysis.reference import (
+from swarmshaper.protocols.reference import (
     EXACT_MAX_PAIRS,
     best_fit_assignment,
     centralised_reference,

@@ -1,4 +1,4 @@
-"""Tests for swarmshaper.analysis.reference against brute force."""
+"""Tests for swarmshaper.protocols.reference against brute force."""
 
 from __future__ import annotations
 
@@ -8,21 +8,21 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from swarmshaper.analysis import reference
-from swarmshaper.analysis.reference import (
-    EXACT_MAX_PAIRS,
-    Fit,
-    Reference,
-    best_fit_assignment,
-    centralised_reference,
-    geometric_median,
-)
 from swarmshaper.errors import InputError
 from swarmshaper.formations import (
     hexagonal_lattice,
     random_connected_points,
     random_formation,
     square_lattice,
+)
+from swarmshaper.protocols import assignment_solver
+from swarmshaper.protocols.reference import (
+    EXACT_MAX_PAIRS,
+    Fit,
+    Reference,
+    best_fit_assignment,
+    centralised_reference,
+    geometric_median,
 )
 
 
@@ -369,7 +369,7 @@ def test_sparse_with_more_points_than_robots():
 def test_sparse_augmenting_path_finish(monkeypatch, extra):
     # above 2000 points the auction is finished by Dijkstra augmenting paths; exercise that
     # finish at a size where the exact method runs
-    monkeypatch.setattr(reference, "_LAPJVSP_MAX", 0)
+    monkeypatch.setattr(assignment_solver, "_LAPJVSP_MAX", 0)
     starts, formation = spread_case(250, seed=3, extra=extra)
     exact = centralised_reference(starts, formation, method="exact")
     sparse = centralised_reference(starts, formation, method="sparse")

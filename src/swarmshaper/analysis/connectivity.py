@@ -11,9 +11,9 @@ import math
 
 import numpy as np
 
-from swarmshaper.analysis.reference import best_fit_assignment
 from swarmshaper.engine.sensors.neighbours import pairs_within
 from swarmshaper.measures.connectivity import is_connected
+from swarmshaper.protocols.reference import best_fit_assignment
 
 __all__ = ["link_connectivity", "mapping_energy", "theorem_2_3_3"]
 

@@ -220,7 +220,7 @@ def lattice_metrics(
         reference_path_length, path_ratio, reference_method,
         final_connectivity, outcome, lattice_defects, final_mapping``.
     """
-    from swarmshaper.analysis.reference import centralised_reference
+    from swarmshaper.protocols.reference import centralised_reference
 
     n = final_positions.shape[0]
     total = float(path_lengths.sum())

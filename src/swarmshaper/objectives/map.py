@@ -353,7 +353,7 @@ def run_metrics(
         reference_path_length, path_ratio, reference_method,
         final_connectivity, theorem_2_3_3, outcome``.
     """
-    from swarmshaper.analysis.reference import best_fit_assignment, centralised_reference
+    from swarmshaper.protocols.reference import best_fit_assignment, centralised_reference
 
     n = start.shape[0]
     total = float(path_lengths.sum())

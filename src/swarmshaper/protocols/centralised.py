@@ -2,7 +2,7 @@
 
 Not a decentralised protocol: at t0 it is handed every start position and
 assigns robots to points by the centralised reference (minimum total
-straight-line travel, :mod:`swarmshaper.analysis.reference`); the robots
+straight-line travel, :mod:`swarmshaper.protocols.reference`); the robots
 then never remap and run (2.6) over every sensed neighbour.  It isolates
 what the decentralised mapping decisions cost.  Robots that join later get
 no assignment (the baseline has no rule for them), so it refuses events.
@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarmshaper.analysis.reference import centralised_reference
 from swarmshaper.engine.localview import ViewBatch
 from swarmshaper.protocols.base import PROTOCOLS, MapPointBrain
 from swarmshaper.protocols.controllers import displacement_consensus
+from swarmshaper.protocols.reference import centralised_reference
 
 __all__ = ["CentralisedProtocol"]
 
