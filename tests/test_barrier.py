@@ -12,6 +12,7 @@ from scipy.optimize import minimize
 from swarmshaper.build import build_simulation
 from swarmshaper.engine.brain import Brain, BrainContext
 from swarmshaper.engine.dynamics.two_wheeled import TwoWheeled
+from swarmshaper.engine.dynamics.two_wheeled import step as two_wheeled_step
 from swarmshaper.engine.localview import ViewBatch
 from swarmshaper.engine.safety import SAFETY, SafetyContext
 from swarmshaper.engine.safety.barrier import nominal_u, solve_exact_2d
@@ -165,7 +166,12 @@ def test_every_solver_gives_the_same_answer(solver):
     ref, _ = _stage(range=2.0).apply(_case(), CASE_CMD, None)
     st = _stage(range=2.0, solver=solver)
     out, hit = st.apply(_case(), CASE_CMD, None)
-    assert hit.tolist() == [True] and st.stats == {"qp": 1, "relaxed": 0, "infeasible": 0}
+    assert hit.tolist() == [True] and st.stats == {
+        "qp": 1,
+        "relaxed": 0,
+        "infeasible": 0,
+        "guarded": 0,
+    }
     np.testing.assert_allclose(out, ref, atol=1e-5)
 
 
@@ -179,7 +185,12 @@ def test_an_infeasible_qp_brakes_and_is_counted(solver):
     b = _batch([([[0.0, 1.05], [0.0, -1.05], [1.05, 0.0]], [], 0.0, [0.3, 0.3])])
     out, hit = st.apply(b, np.array([[0.5, 0.5]]), None)
     np.testing.assert_array_equal(out, [[0.0, 0.0]])
-    assert hit.tolist() == [True] and st.stats == {"qp": 1, "relaxed": 0, "infeasible": 1}
+    assert hit.tolist() == [True] and st.stats == {
+        "qp": 1,
+        "relaxed": 0,
+        "infeasible": 1,
+        "guarded": 0,
+    }
 
 
 @pytest.mark.parametrize("solver", ["exact-2d", "daqp"])
@@ -196,7 +207,7 @@ def test_an_infeasible_qp_is_relaxed_to_come_no_nearer(solver):
     assert strict.stats["infeasible"] == 1 and np.all(out0 == 0.0)
     st = _stage(range=2.0, solver=solver)
     out, _ = st.apply(b, cmd, None)
-    assert st.stats == {"qp": 1, "relaxed": 1, "infeasible": 0}
+    assert st.stats == {"qp": 1, "relaxed": 1, "infeasible": 0, "guarded": 0}
     e = np.array([[np.cos(head), np.sin(head)]])
     _, A, bb = st.rows(b, e)
     u = nominal_u(out, e, BASE, st.projection)
@@ -406,3 +417,200 @@ def test_a_chapter5_team_with_barriers_has_no_collision():
     assert m["collisions"] == 0 and m["border_violations"] == 0 and m["min_separation"] > 0
     assert m["converged"]
     assert st.stats["qp"] > 0
+
+
+# -- the guard: no pair closes inside the safety distance, no body crosses a wall ---------
+#
+# Every run below asserts, at every step and for every pair, that the centre distance is
+# at least min(S, its start), S = 2 r + margin the stage's safety distance, and that every
+# centre stays at least min(r + margin, its start) from every wall: what the guard (5)-(6)
+# guarantees over one step of the plant (6.1), so over the run by induction.  Contact
+# (2 r) is below S, so no bodies touch either.
+
+#: (radius, wheel base, wheel limit, dt, range R' (None: 4 r), margin, arena half sizes)
+ROBOTARIUM = (0.055, 0.11, 0.5, 0.033, None, 0.01, (1.6, 1.0))
+CH5 = (0.5, 1.0, 1.0, 0.05, 2.0, 0.2, (14.5, 9.1))
+
+
+class _GoTo(Brain):
+    """Every robot to its own goal: a single-integrator velocity toward it, mapped to
+    ``v = e . dx`` and ``omega = 2 atan2(e_perp . dx, e . dx)`` (the rps mapping)."""
+
+    name = "go-to"
+    command = "wheels"
+    sensors = ("localisation",)
+
+    def __init__(self, context, goals, wheel_base, vmax):
+        super().__init__(context)
+        self.goals, self.base, self.vmax = np.asarray(goals, float), wheel_base, vmax
+
+    def control(self, batch, memories, workspace):
+        pose = batch.extra["pose"]
+        dx = self.goals[batch.uid] - pose[:, :2]
+        dx *= np.minimum(1.0, self.vmax / np.maximum(np.hypot(*dx.T), 1e-12))[:, None]
+        c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+        v = c * dx[:, 0] + s * dx[:, 1]
+        omega = 2.0 * np.arctan2(-s * dx[:, 0] + c * dx[:, 1], v)
+        w = np.stack([v - 0.5 * omega * self.base, v + 0.5 * omega * self.base], axis=1)
+        peak = np.abs(w).max(axis=1)
+        w[peak > self.vmax] *= (self.vmax / peak[peak > self.vmax])[:, None]
+        return w
+
+
+def _starts(rng, n, box, gap):
+    pts = []
+    while len(pts) < n:
+        p = rng.uniform(box[:2], box[2:])
+        if all(np.hypot(*(p - q)) >= gap for q in pts):
+            pts.append(p)
+    return np.array(pts)
+
+
+def _guarded_run(scale, start, heads, goals, steps, **opts):
+    """Run the crowd with the stage (``opts``); the worst margins against the bounds.
+
+    Returns
+    -------
+    pair, wall, stage
+        The least ``d - min(S, d_0)`` over pairs and steps, the least
+        ``w - min(r + margin, w_0)`` over robots, walls and steps (m), and the stage.
+    """
+    r, base, vmax, dt, rng_, margin, (hx, hy) = scale
+    arena = (-hx, -hy, hx, hy)
+    ctx = SafetyContext(1e3, dt, None, r, wheel_base=base, max_wheel_speed=vmax)
+    o = {"margin": margin, **({} if rng_ is None else {"range": rng_}), **opts}
+    st = CLS(ctx, CLS.Options(**o))
+    sim = Simulation(
+        np.asarray(start, float),
+        _GoTo(BrainContext(sensing_range=1e3, dt=dt), goals, base, vmax),
+        sensing=SensingParams(1e3),
+        rng=np.random.default_rng(0),
+        engine=EngineParams(dt=dt, record_every=10**6),
+        stop=StopParams(rule="t-max", t_max=(steps - 0.5) * dt),
+        dynamics=TwoWheeled(TwoWheeled.Options(wheel_base=base, max_wheel_speed=vmax)),
+        safety=[st],
+        radius=r,
+        headings=np.asarray(heads, float),
+        arena=arena,
+        sensors=[SENSORS.get("borders")(None, 1e3), SENSORS.get("localisation")(None, 1e3)],
+    )
+
+    def walls(x):
+        return np.stack([x[:, 0] + hx, x[:, 1] + hy, hx - x[:, 0], hy - x[:, 1]], axis=1)
+
+    x = sim.world.positions
+    iu, ju = np.triu_indices(x.shape[0], 1)
+    pair_bound = np.minimum(np.hypot(*(x[iu] - x[ju]).T), 2 * r + margin)
+    wall_bound = np.minimum(walls(x), r + margin)
+    pair = wall = np.inf
+    while not sim.done:
+        sim.step()
+        x = sim.world.positions
+        pair = min(pair, float((np.hypot(*(x[iu] - x[ju]).T) - pair_bound).min()))
+        wall = min(wall, float((walls(x) - wall_bound).min()))
+    assert sim.step_index >= steps - 1
+    return pair, wall, st
+
+
+def _crowd(scale, n, seed, goal):
+    r, _, _, _, _, margin, (hx, hy) = scale
+    rng = np.random.default_rng(seed)
+    box = np.array([-hx + 2 * r, -hy + 2 * r, hx - 2 * r, hy - 2 * r])
+    start = _starts(rng, n, box, 2 * r + margin + 0.5 * r)
+    return start, rng.uniform(-np.pi, np.pi, n), np.tile(goal, (n, 1))
+
+
+@pytest.mark.parametrize(
+    ("scale", "steps"), [(ROBOTARIUM, 300), (CH5, 200)], ids=["r=0.055", "chapter5"]
+)
+def test_a_crowd_converging_on_a_point_never_closes_inside_the_safety_distance(scale, steps):
+    start, heads, goals = _crowd(scale, 20, 1, np.zeros(2))
+    pair, wall, st = _guarded_run(scale, start, heads, goals, steps)
+    assert pair >= -1e-9 and wall >= -1e-9
+    assert st.stats["qp"] > 0  # the crowd did press together
+    # the robotarium-scale crowd, seed 1, is one the stage without the guard lets touch
+    if scale is ROBOTARIUM:
+        before, _, _ = _guarded_run(scale, start, heads, goals, steps, guard=False)
+        assert before < -(2 * scale[0] + scale[5] - 2 * scale[0]) and st.stats["guarded"] > 0
+
+
+@pytest.mark.parametrize(("n", "steps"), [(50, 100), (200, 25)])
+def test_random_crowds_never_close_inside_the_safety_distance(n, steps):
+    r, margin = CH5[0], CH5[5]
+    rng = np.random.default_rng(0)
+    half = 0.5 * np.sqrt(n * 9.0)
+    scale = CH5[:6] + ((half + 1.0, half + 1.0),)
+    start = _starts(rng, n, np.array([-half, -half, half, half]), 2 * r + margin + 0.05)
+    goals = start[rng.permutation(n)]
+    pair, wall, st = _guarded_run(scale, start, rng.uniform(-np.pi, np.pi, n), goals, steps)
+    assert pair >= -1e-9 and wall >= -1e-9
+    assert st.stats["qp"] > 0
+
+
+@pytest.mark.parametrize("relax", [True, False])
+def test_a_crowd_driven_into_a_corner_stays_inside_the_walls(relax):
+    scale = ROBOTARIUM[:2] + (0.2,) + ROBOTARIUM[3:]
+    start, heads, goals = _crowd(scale, 20, 0, np.array([2.1, 1.5]))  # beyond the corner
+    pair, wall, st = _guarded_run(scale, start, heads, goals, 300, relax=relax)
+    assert pair >= -1e-9 and wall >= -1e-9
+    assert st.stats["guarded"] > 0
+    # without the guard the same crowd comes nearer a wall than r + margin
+    _, before, _ = _guarded_run(scale, start, heads, goals, 300, relax=relax, guard=False)
+    assert before < -1e-3
+
+
+def test_robots_started_inside_the_safety_distance_come_no_nearer():
+    r, margin = ROBOTARIUM[0], ROBOTARIUM[5]
+    d = 2 * r + 0.5 * margin  # inside S = 2 r + margin, outside contact
+    start = np.array([[-0.5 * d, 0.0], [0.5 * d, 0.0], [-0.5 * d, 0.5], [0.5 * d, 0.5 + 0.2 * d]])
+    heads = [0.0, np.pi, 0.3, np.pi - 0.3]
+    goals = start[[1, 0, 3, 2]] * np.array([[1.5, 1.0]])  # each through the other
+    for relax in (True, False):
+        pair, wall, st = _guarded_run(ROBOTARIUM, start, heads, goals, 200, relax=relax)
+        assert pair >= -1e-9 and wall >= -1e-9
+        assert st.stats["qp"] > 0
+
+
+@pytest.mark.parametrize("heading", [0.8, 1.0, 1.2])
+def test_one_plant_step_inside_the_safety_distance_never_closes(heading):
+    """A robot 1.1 m from another (S = 1.2 m), heading obliquely toward it.  Relaxed, the
+    QP's row is on the projection point, so without the guard the centre closes by about
+    1 cm in one step of (6.1); with it (relaxed or strict) the centre distance after the
+    exact step is no smaller."""
+    c = np.array([1.1, 0.0])
+    b = _batch([([c.tolist()], [], heading, [0.0, 0.0])])
+    gaps = {}
+    for guard, relax in ((False, True), (True, True), (True, False)):
+        st = _stage(margin=0.2, range=2.0, guard=guard, relax=relax)
+        out, _ = st.apply(b, np.array([[0.8, 0.6]]), None)
+        pose = two_wheeled_step(np.array([0.0, 0.0, heading]), out[0], BASE / 2, DT)
+        gaps[guard, relax] = float(np.hypot(*(c - pose[:2]))) - 1.1
+    assert gaps[False, True] < -5e-3  # the case the guard is for
+    assert gaps[True, True] >= -1e-12 and gaps[True, False] >= -1e-12
+
+
+@pytest.mark.parametrize("seed", [127, 779])
+def test_chapter5_followers_started_inside_the_safety_distance_do_not_overlap(seed):
+    """Section 5.7's Scenario 2 (``ch5-leader-follower``, 5 followers and a leader) with
+    barrier avoidance (R' = 2 m, margin 0.2 m): seeds 127 and 779 start two followers
+    0.9 and 2.5 cm apart, which the stage without the guard let overlap by 1.2 and 11.7
+    cm (the cones hold).  Each pair stays at least min(1.2 m, its start) apart."""
+    from swarmshaper.experiments.ch5 import team_scenario
+
+    res = {}
+    for guard in (True, False):
+        raw = team_scenario("Scenario 2 (5 / 1)", "barrier", seed)
+        raw["avoidance"]["guard"] = guard
+        raw["stop"]["t_max"] = 2.0
+        sim = build_simulation(scenario_from_dict(raw))
+        x = sim.world.positions
+        iu, ju = np.triu_indices(x.shape[0], 1)
+        bound = np.minimum(np.hypot(*(x[iu] - x[ju]).T), 2 * R + 0.2)
+        worst = np.inf
+        while not sim.done:
+            sim.step()
+            x = sim.world.positions
+            worst = min(worst, float((np.hypot(*(x[iu] - x[ju]).T) - bound).min()))
+        res[guard] = worst
+    assert res[True] >= -1e-9
+    assert res[False] < -0.01  # the case the guard is for

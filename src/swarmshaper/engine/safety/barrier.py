@@ -67,6 +67,44 @@ or if that fails too, the robot brakes, wheels to 0.  Both are counted in
 for ever was what happened at the corner start of seed 4 of Section 5.7's
 Scenario 1 before ``relax``: the follower never moved.
 
+The guard.  (3) is a continuous-time condition on the projection point, and
+a pair's split is a reading, not a proof: the relaxed QP and the other
+robot's unknown heading let centres close inside ``2 r + margin``, and the
+arc the plant drives in one step is not ``u dt``.  So after (4), and whatever
+``relax`` did, each robot cuts its own command so that over one step of the
+plant (6.1) its *centre* displacement ``delta`` closes on no obstacle within
+R' by more than its share of the gap::
+
+    n . delta <= beta = s max(|c| - S, 0),                           (5)
+
+``n = c / |c|``, ``S = r_i + r_j + margin`` for a robot (``s = 1/2``) and
+``r_i + margin`` for a wall point (``s = 1``).  For a pair, ``|c'| >= n . c'
+= |c| - n . delta_i - n_ji . delta_j`` (``|.|`` is convex), so if both robots
+keep (5) the centre distance after the step is at least ``min(|c|, S)``: a
+pair at or inside ``S`` comes no nearer, one outside does not cross it; a
+wall's distance changes by exactly ``n . delta``.  (5) is kept exactly on
+the plant's step: with wheels ``[v_l, v_r]`` held for ``dt`` the centre moves
+along the chord ``delta = v dt sinc(theta / 2) [cos m, sin m]``, ``theta =
+dt (v_l - v_r) / b``, ``m = th - theta / 2`` ((6.1), after the plant's own
+scaling into the wheel limit), which for a fixed turn ``v_r - v_l`` is linear
+in the forward speed ``v``.  Each row of (5) is then a bound on ``v``, all of
+them an interval that holds 0 (``beta >= 0``)::
+
+    v <- clip(v, lo, hi),  keeping v_r - v_l,                        (6)
+
+always feasible: turning on the spot moves no centre, and a smaller ``|v|``
+with the same turn stays within the wheel limit.  A robot whose command
+keeps (5) is not changed; :attr:`BarrierCertificates.stats` counts the cut
+ones (``guarded``).  By induction the centre distance of every pair that
+both run the stage stays at least ``min(S, its start)`` and every centre at
+least ``min(r + margin, its start)`` from every wall, as long as the plant
+runs the command as given: an increment limit (``max_wheel_change``) that
+binds, a dead zone, a delay or a motor failure can break it, and so can a
+neighbour that does not run the stage (a path leader: ``scenario_safety =
+False``) or an obstacle further than R' that comes within ``S`` in one step
+(``R' - S`` must exceed twice the step length ``v_max dt``).  ``guard =
+false`` turns it off (the stage as it was, for comparisons).
+
 Solvers (``solver``): ``"exact-2d"`` solves every robot's (4) in closed form
 by enumeration of the active set (the optimum of a strictly convex QP in two
 variables is the unconstrained minimum, a projection on one row's line or the
@@ -114,7 +152,9 @@ class BarrierOptions(StrictModel):
     ``solver``: the QP solver (module docstring); ``borders``: avoid the walls
     the ``borders`` sensor reports; ``relax``: when (4) is infeasible, solve it
     again with every (3) relaxed to ``hdot >= 0`` (come no nearer) instead of
-    braking at once (false: the strict reading, brake)."""
+    braking at once (false: the strict reading, brake); ``guard``: the exact
+    one-step guard (module docstring, "The guard") after the QP (false: the QP
+    alone, the stage as it was before the guard, for comparison only)."""
 
     range: Positive | None = None
     margin: NonNegative = 0.0
@@ -123,6 +163,7 @@ class BarrierOptions(StrictModel):
     solver: Solver = "exact-2d"
     borders: bool = True
     relax: bool = True
+    guard: bool = True
 
 
 def nominal_u(
@@ -274,7 +315,7 @@ class BarrierCertificates(SafetyStage):
             raise ValueError("the barrier-certificates stage needs a range or a body radius")
         if self.projection <= 0.0:
             raise ValueError("the barrier-certificates stage needs a projection or a body radius")
-        self.stats = {"qp": 0, "relaxed": 0, "infeasible": 0}
+        self.stats = {"qp": 0, "relaxed": 0, "infeasible": 0, "guarded": 0}
         o = self.options
         self._qp = None if o.solver == "exact-2d" else qp_solver(o.solver)
 
@@ -356,17 +397,26 @@ class BarrierCertificates(SafetyStage):
         n = batch.n
         command = np.asarray(command, dtype=float)
         out = np.array(command, copy=True)
-        changed = np.zeros(n, dtype=bool)
         if n == 0:
-            return out, changed
-        base = float(self.context.wheel_base)
-        l_ = self.projection
-        vmax = self.context.max_wheel_speed
+            return out, np.zeros(n, dtype=bool)
         head = np.asarray(batch.heading, dtype=float)
         e = np.stack([np.cos(head), np.sin(head)], axis=1)
         own, A, b = self.rows(batch, e)
-        if own.size == 0:
-            return out, changed
+        if own.size:
+            self._filter(out, command, e, own, A, b)
+        if self.options.guard:
+            out = self._guard(batch, head, out)
+        diff = np.abs(out - command).max(axis=1)
+        changed = diff > 1e-9 * (1.0 + np.abs(command).max(axis=1))
+        out[~changed] = command[~changed]  # a row left alone keeps its command exactly
+        return out, changed
+
+    def _filter(self, out, command, e, own, A, b) -> None:
+        """The QP (4) for every robot whose nominal breaks a row (3); writes ``out``."""
+        n = out.shape[0]
+        base = float(self.context.wheel_base)
+        l_ = self.projection
+        vmax = self.context.max_wheel_speed
         # the nominal, scaled into the wheel limit as the plant scales it
         nom = command
         if vmax is not None:
@@ -381,7 +431,7 @@ class BarrierCertificates(SafetyStage):
         broken = lhs > b + _FEAS_TOL * (1.0 + np.abs(b))
         robots = np.unique(own[broken])
         if robots.size == 0:
-            return out, changed
+            return
         counts = np.bincount(own, minlength=n)
         starts = np.zeros(n + 1, dtype=np.intp)
         np.cumsum(counts, out=starts[1:])
@@ -406,10 +456,77 @@ class BarrierCertificates(SafetyStage):
         self.stats["relaxed"] += relaxed
         self.stats["infeasible"] += int(np.count_nonzero(~ok))
         out[robots] = wheels
-        diff = np.abs(out - command).max(axis=1)
-        changed = diff > 1e-9 * (1.0 + np.abs(command).max(axis=1))
-        out[~changed] = command[~changed]  # a row left alone keeps its command exactly
-        return out, changed
+
+    def guard_rows(self, batch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every robot's guard rows (5): the obstacles within R' seen from its centre.
+
+        Returns
+        -------
+        row, n, beta
+            ``(K,)`` the robot each row belongs to (sorted), ``(K, 2)`` unit
+            vectors from the robot's centre toward the obstacle (zero for an
+            obstacle on the centre) and ``(K,)`` budgets
+            ``s max(|c| - S, 0)`` (m).
+        """
+        o = self.options
+        r = float(self.context.radius)
+        r2 = self.avoidance_range**2
+        disp = batch.displacements
+        near = np.flatnonzero(disp[:, 0] * disp[:, 0] + disp[:, 1] * disp[:, 1] <= r2)
+        parts = [(np.searchsorted(batch.offsets, near, side="right") - 1, disp[near])]
+        safe = [2.0 * r + o.margin]
+        share = [0.5]  # each robot of a pair closes at most half the gap
+        off = batch.extra.get("border_offsets") if o.borders else None
+        if off is not None:
+            walls = batch.extra["borders"].reshape(-1, 2)
+            near = np.flatnonzero(walls[:, 0] * walls[:, 0] + walls[:, 1] * walls[:, 1] <= r2)
+            parts.append((np.searchsorted(off, near, side="right") - 1, walls[near]))
+            safe.append(r + o.margin)
+            share.append(1.0)  # walls do not move: the whole gap
+        own = np.concatenate([p[0] for p in parts])
+        c = np.concatenate([p[1] for p in parts])
+        size = [p[0].size for p in parts]
+        ds, sh = np.repeat(safe, size), np.repeat(share, size)
+        if len(parts) > 1:
+            order = np.argsort(own, kind="stable")
+            own, c, ds, sh = own[order], c[order], ds[order], sh[order]
+        dist = np.hypot(c[:, 0], c[:, 1])
+        good = dist > _TINY
+        nrm = np.where(good[:, None], c / np.where(good, dist, 1.0)[:, None], 0.0)
+        return own, nrm, sh * np.maximum(dist - ds, 0.0)
+
+    def _guard(self, batch, head: np.ndarray, wheels: np.ndarray) -> np.ndarray:
+        """The guard (5)-(6): each robot's forward speed cut into its exact one-step interval."""
+        own, nrm, beta = self.guard_rows(batch)
+        if own.size == 0:
+            return wheels
+        n = wheels.shape[0]
+        w = np.array(wheels, dtype=float, copy=True)
+        vmax = self.context.max_wheel_speed
+        if vmax is not None:  # what the plant runs: scaled into the limit, same factor
+            peak = np.abs(w).max(axis=1)
+            over = peak > vmax
+            w[over] *= (vmax / peak[over])[:, None]
+        dt = float(self.context.dt)
+        v = 0.5 * (w[:, 0] + w[:, 1])
+        half = 0.5 * (w[:, 1] - w[:, 0])
+        theta = dt * (w[:, 0] - w[:, 1]) / float(self.context.wheel_base)  # clockwise, (6.1)
+        mid = head - 0.5 * theta  # the chord's direction
+        chord = dt * np.sinc(theta / (2.0 * np.pi))  # the chord per unit forward speed
+        gk = chord[own] * (nrm[:, 0] * np.cos(mid[own]) + nrm[:, 1] * np.sin(mid[own]))
+        hi, lo = np.full(n, np.inf), np.full(n, -np.inf)
+        pos, neg = gk > _TINY, gk < -_TINY
+        np.minimum.at(hi, own[pos], beta[pos] / gk[pos])
+        np.maximum.at(lo, own[neg], beta[neg] / gk[neg])
+        v_new = np.clip(v, lo, hi)  # lo <= 0 <= hi: v = 0 always holds
+        cut = v_new != v
+        if not cut.any():
+            return wheels
+        self.stats["guarded"] += int(np.count_nonzero(cut))
+        out = np.array(wheels, dtype=float, copy=True)
+        out[cut, 0] = v_new[cut] - half[cut]
+        out[cut, 1] = v_new[cut] + half[cut]
+        return out
 
     def _solve(self, robots, own, A, b, starts, counts, u_nom, e):
         """(4) for the given robots: ``(k, 2)`` solutions and ``(k,)`` feasibility."""
