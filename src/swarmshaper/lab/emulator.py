@@ -57,6 +57,9 @@ class EmulatedLab:
     key
         The key the robots share with the controller: they check every
         datagram's tag (:mod:`swarmshaper.lab.protocol`).
+    saved_seq
+        The sequence number the robots start from, as if saved when they
+        were given the key (0: new robots).
     """
 
     def __init__(
@@ -77,6 +80,7 @@ class EmulatedLab:
         rng: np.random.Generator,
         drop=None,
         key: bytes,
+        saved_seq: int = 0,
     ) -> None:
         self.t = 0.0
         self.dyn = TwoWheeled(
@@ -107,6 +111,7 @@ class EmulatedLab:
                         clock=self._clock,
                         drop=drop,
                         key=key,
+                        saved_seq=saved_seq,
                     )
                 )
         except Exception:

@@ -306,6 +306,8 @@ class RobotEndpoint:
     drop
         ``() -> bool`` called for every datagram read: True loses it (an
         emulated lossy link; None: nothing is lost).
+    key, saved_seq
+        As :class:`~swarmshaper.lab.protocol.RobotReceiver`.
     """
 
     def __init__(
@@ -319,8 +321,9 @@ class RobotEndpoint:
         drop: Callable[[], bool] | None = None,
         *,
         key: bytes,
+        saved_seq: int = 0,
     ) -> None:
-        self.receiver = RobotReceiver(robot, key, watchdog, max_speed)
+        self.receiver = RobotReceiver(robot, key, watchdog, max_speed, saved_seq)
         self.clock = clock
         self.drop = drop
         self.sock = _bind(address, port_base + robot, "link.port_base")

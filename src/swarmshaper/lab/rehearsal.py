@@ -31,6 +31,7 @@ import numpy as np
 
 from swarmshaper.errors import InputError
 from swarmshaper.lab.config import LabConfig
+from swarmshaper.lab.link import session_first_seq
 from swarmshaper.lab.run import emulated_lab, lab_setup
 
 __all__ = ["Rehearsal", "STREAM_PATH"]
@@ -80,7 +81,12 @@ class Rehearsal:
         self._loss_rng = np.random.default_rng(
             int((cfg.extra.get("emulator") or {}).get("seed", 0)) + 1
         )
-        self.lab, self.emu = emulated_lab(cfg, setup, self.key, drop=self._drop)
+        # the robots are given the key now: like real robots provisioned now, they
+        # start from the wall clock's sequence number, so that no datagram of a run
+        # before this moment (recorded under the same key) is fresh to them
+        self.lab, self.emu = emulated_lab(
+            cfg, setup, self.key, drop=self._drop, saved_seq=session_first_seq()
+        )
         self.fps = float(cfg.fps)
         self.physics_dt = 1.0 / float(physics_hz)
         self.quality = int(jpeg_quality)

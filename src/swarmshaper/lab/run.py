@@ -343,10 +343,10 @@ def lab_setup(cfg: LabConfig) -> LabSetup:
     return LabSetup(link_o, addresses, sc, probe, marker_of, dictionary)
 
 
-def emulated_lab(cfg: LabConfig, setup: LabSetup, key: bytes, drop=None):
+def emulated_lab(cfg: LabConfig, setup: LabSetup, key: bytes, drop=None, saved_seq: int = 0):
     """The :class:`~swarmshaper.lab.emulator.EmulatedLab` of ``[emulator]``: the
-    controller's robots at its start poses, on their UDP ports, holding ``key``,
-    and the camera."""
+    controller's robots at its start poses, on their UDP ports, holding ``key``
+    (and starting from ``saved_seq``), and the camera."""
     from swarmshaper.lab.emulator import EmulatedLab
     from swarmshaper.lab.render import FrameCamera
 
@@ -380,6 +380,7 @@ def emulated_lab(cfg: LabConfig, setup: LabSetup, key: bytes, drop=None):
         rng=np.random.default_rng(emu.seed),
         drop=drop,
         key=key,
+        saved_seq=saved_seq,
     )
     return lab, emu
 
