@@ -41,6 +41,10 @@ Usage::
         --site /tmp/venv/lib/python3.11/site-packages
 
 (``--rps`` adds the ``rps`` row to every case; run it once per ``rps`` version.)
+``--cost`` prints instead the stage's cost per robot-step with and without
+the guard, timed on the same batches (:func:`cost`)::
+
+    .venv/bin/python benchmarks/study_barrier.py --cost --cases crowd20 random50 random200
 """
 
 from __future__ import annotations
@@ -190,8 +194,12 @@ def case(name, seed=0):
     raise ValueError(f"unknown case {name!r}")
 
 
-def run(name, setting, rps=None, seed=0):
-    """One run: a dict of the measures of the module docstring."""
+def run(name, setting, rps=None, seed=0, wrap=None):
+    """One run: a dict of the measures of the module docstring.
+
+    ``wrap(stage)``, if given, returns the function that replaces the
+    stage's ``apply`` (:func:`cost` times through it).
+    """
     scale, x0, heads, goals, arena, steps = case(name, seed)
     r, base, vmax, dt, rng_, margin, _ = SCALES[scale]
     ctx = SafetyContext(1e3, dt, None, r, wheel_base=base, max_wheel_speed=vmax)
@@ -208,7 +216,9 @@ def run(name, setting, rps=None, seed=0):
         stage = RpsStage(ctx, fn, base, vmax)
         setting = label
     timed = [0.0]
-    if stage is not None:
+    if stage is not None and wrap is not None:
+        stage.apply = wrap(stage)
+    elif stage is not None:
         inner = stage.apply
 
         def apply(batch, command, rng):
@@ -275,6 +285,47 @@ def run(name, setting, rps=None, seed=0):
     return out
 
 
+def cost(name, seed=0, repeat=5):
+    """The stage's cost per robot-step with the guard and without, on the same batches.
+
+    Runs the case with the guard on; at every step the same batch and command
+    go through the stage with ``guard = false`` too, the two timed alternately
+    (best of ``repeat`` each), so that a loaded machine slows both alike.
+    Returns ``(us with, us without, robot-steps)``.
+    """
+    scale, *_ = case(name, seed)
+    r, base, vmax, dt, rng_, margin, _ = SCALES[scale]
+    ctx = SafetyContext(1e3, dt, None, r, wheel_base=base, max_wheel_speed=vmax)
+    opts = {"margin": margin} | ({} if rng_ is None else {"range": rng_})
+    twin = BARRIER(ctx, BARRIER.Options(**opts, guard=False))
+    tot = {True: 0.0, False: 0.0}
+    count = [0]
+
+    def timed(stage_apply, batch, command, rng):
+        best = np.inf
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            res = stage_apply(batch, command, rng)
+            best = min(best, time.perf_counter() - t0)
+        return best, res
+
+    def make(stage):
+        inner = stage.apply
+
+        def apply(batch, command, rng):
+            t_off, _ = timed(twin.apply, batch, command, rng)
+            t_on, res = timed(inner, batch, command, rng)
+            tot[True] += t_on
+            tot[False] += t_off
+            count[0] += batch.n
+            return res
+
+        return apply
+
+    run(name, "after", None, seed, wrap=make)
+    return 1e6 * tot[True] / count[0], 1e6 * tot[False] / count[0], count[0]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument(
@@ -298,7 +349,17 @@ def main(argv=None):
     ap.add_argument("--rps", help="folder holding the rps package (optional reference)")
     ap.add_argument("--site", help="a site-packages folder with cvxopt, appended to sys.path")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--cost", action="store_true", help="only the stage's cost with and without the guard"
+    )
     a = ap.parse_args(argv)
+    if a.cost:
+        print("| case | robot-steps | us per robot-step, guard | without | ratio |")
+        print("|---|---|---|---|---|")
+        for c in a.cases:
+            on, off, k = cost(c, a.seed)
+            print(f"| {c} | {k} | {on:.1f} | {off:.1f} | {on / off:.2f} |", flush=True)
+        return
     rps = _rps_factory(a.rps, a.site) if a.rps else None
     settings = list(a.settings) + (["rps"] if rps else [])
     cols = (

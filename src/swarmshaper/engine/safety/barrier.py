@@ -514,10 +514,12 @@ class BarrierCertificates(SafetyStage):
         mid = head - 0.5 * theta  # the chord's direction
         chord = dt * np.sinc(theta / (2.0 * np.pi))  # the chord per unit forward speed
         gk = chord[own] * (nrm[:, 0] * np.cos(mid[own]) + nrm[:, 1] * np.sin(mid[own]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = beta / gk
         hi, lo = np.full(n, np.inf), np.full(n, -np.inf)
-        pos, neg = gk > _TINY, gk < -_TINY
-        np.minimum.at(hi, own[pos], beta[pos] / gk[pos])
-        np.maximum.at(lo, own[neg], beta[neg] / gk[neg])
+        first = np.flatnonzero(np.r_[True, own[1:] != own[:-1]])  # rows sorted by robot
+        hi[own[first]] = np.minimum.reduceat(np.where(gk > _TINY, ratio, np.inf), first)
+        lo[own[first]] = np.maximum.reduceat(np.where(gk < -_TINY, ratio, -np.inf), first)
         v_new = np.clip(v, lo, hi)  # lo <= 0 <= hi: v = 0 always holds
         cut = v_new != v
         if not cut.any():
