@@ -75,10 +75,12 @@ def session_first_seq(now: float | None = None) -> int:
     modulo 2**32.
 
     A robot accepts only numbers above the last it accepted, and keeps that
-    across runs.  A session that sends fewer than 1000 messages a second to a
-    robot ends below the next session's start, so a new ``lab run`` is
-    accepted by robots that saw the last one.  The count wraps every 49.7
-    days; the first run after a wrap needs the robots restarted.
+    across runs (and, saved with each accepted ``resume``, across restarts).
+    A session that sends fewer than 1000 messages a second to a robot ends
+    below the next session's start, so a new ``lab run`` is accepted by
+    robots that saw the last one, and an earlier run's session start,
+    replayed, is stale.  The count wraps every 49.7 days; the first run after
+    a wrap needs the robots' saved numbers reset.
     """
     t = _time.time() if now is None else float(now)
     return max(1, int(t * 1000.0) % (2**32))
