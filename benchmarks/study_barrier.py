@@ -53,6 +53,7 @@ import argparse
 import importlib
 import sys
 import time
+import warnings
 
 import numpy as np
 
@@ -110,12 +111,17 @@ class RpsStage(SafetyStage):
     def __init__(self, context, fn, wheel_base, vmax):
         super().__init__(context)
         self.fn, self.base, self.vmax = fn, wheel_base, vmax
+        #: ``infeasible``: the steps whose centralised QP failed (rps commands zero then)
+        self.stats = {"infeasible": 0}
 
     def apply(self, batch, command, rng):
         pose = batch.extra["pose"]
         v = 0.5 * (command[:, 0] + command[:, 1])
         omega = (command[:, 1] - command[:, 0]) / self.base
-        out = self.fn(np.stack([v, omega]), pose.T.copy())
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            out = self.fn(np.stack([v, omega]), pose.T.copy())
+        self.stats["infeasible"] += int(any("QP failed" in str(w.message) for w in caught))
         v, omega = out[0], out[1]
         w = np.stack([v - 0.5 * omega * self.base, v + 0.5 * omega * self.base], axis=1)
         peak = np.abs(w).max(axis=1)
@@ -280,7 +286,7 @@ def run(name, setting, rps=None, seed=0, wrap=None):
         "deviation": dev / (n * k),
         "us_per_robot_step": 1e6 * timed[0] / (n * k) if stage is not None else None,
     }
-    if isinstance(stage, BARRIER):
+    if stage is not None:
         out.update(stage.stats)
     return out
 
