@@ -146,7 +146,14 @@ def test_join_near_places_arrivals_next_to_the_team():
 
 def test_reproduce_small(tmp_path):
     paths = ch3.reproduce(
-        tmp_path, runs=1, seeds=1, team_seeds=1, t_max=4.0, workers=1, team_t_max=33.0
+        tmp_path,
+        runs=1,
+        seeds=1,
+        team_seeds=1,
+        t_max=4.0,
+        workers=1,
+        team_t_max=33.0,
+        video=False,  # the GIF is animate's, tested in test_animate.py
     )
     names = {p.name for p in paths}
     assert {"table_3_1.md", "fig_3_1_trajectories.png", "fig_3_2_formation.png"} <= names

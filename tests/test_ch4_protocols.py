@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import cli_in_process
 
 from swarmshaper.build import make_brain
 from swarmshaper.engine.localview import LocalView
@@ -132,7 +133,7 @@ def _write(tmp_path, **extra):
     ],
 )
 def test_ch4_bad_input(tmp_path, kw, expected):
-    p = _cli(_write(tmp_path, **kw))
+    p = cli_in_process("simulate", _write(tmp_path, **kw), "--json")
     assert p.returncode == 2, (p.stdout, p.stderr)
     assert expected in p.stderr and len(p.stderr.strip().splitlines()) == 1
 

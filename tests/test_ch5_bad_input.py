@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import cli_in_process
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = (ROOT / "examples" / "ch5-leaders.toml").read_text()
@@ -96,11 +97,7 @@ def test_bad_ch5_input_is_one_line_and_exit_2(tmp_path, text, field):
     f = tmp_path / "s.toml"
     f.write_text(text)
     out = tmp_path / "out"
-    p = subprocess.run(
-        [sys.executable, "-m", "swarmshaper.cli", "simulate", str(f), "--out", str(out)],
-        capture_output=True,
-        text=True,
-    )
+    p = cli_in_process("simulate", f, "--out", out)
     assert p.returncode == 2, (p.stdout, p.stderr)
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: "), p.stderr

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import cli_in_process
 
 from swarmshaper.runner import JSON_KEYS
 
@@ -99,7 +100,7 @@ def test_bad_input_exit_2_one_line_nothing_written(tmp_path, case):
     scen = tmp_path / "bad.toml"
     scen.write_text(text)
     out = tmp_path / "out"
-    p = cli("simulate", scen, "--out", out, "--json")
+    p = cli_in_process("simulate", scen, "--out", out, "--json")
     assert p.returncode == 2, (p.stdout, p.stderr)
     err = p.stderr.strip().splitlines()
     assert len(err) == 1, p.stderr

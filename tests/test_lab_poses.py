@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import cli_in_process
 
 cv2 = pytest.importorskip("cv2")
 
@@ -254,7 +255,7 @@ def test_lab_poses_bad_input_is_one_line_and_exit_2(tmp_path, setup, problem):
         cv2.imwrite(str(folder / "a.png"), frame)
     elif setup == "bad-dictionary":
         lab = _lab(tmp_path, "frames", DICT_4X4_50="DICT_4X4_77")
-    p = _cli("lab", "poses", source, "--lab", lab, "--json")
+    p = cli_in_process("lab", "poses", source, "--lab", lab, "--json")
     assert p.returncode == 2, p.stderr
     assert p.stdout == ""
     err = p.stderr.strip().splitlines()

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import cli_in_process
 
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = {
@@ -102,7 +103,7 @@ def test_bad_plan_input(tmp_path, case):
     f = tmp_path / "bad.toml"
     f.write_text(text)
     out = tmp_path / "out"
-    p = cli("plan", f, "--json", "--out", out)
+    p = cli_in_process("plan", f, "--json", "--out", out)
     assert p.returncode == 2, (p.stdout, p.stderr)
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in p.stderr
@@ -147,7 +148,7 @@ def test_more_bad_plan_input(tmp_path, case):
     f = tmp_path / "bad.toml"
     f.write_text(text)
     out = tmp_path / "out"
-    p = cli("plan", f, "--json", "--out", out)
+    p = cli_in_process("plan", f, "--json", "--out", out)
     assert p.returncode == 2, (p.stdout, p.stderr)
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in p.stderr

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import cli_in_process
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = (ROOT / "examples" / "thesis-ch2-conflict.toml").read_text()
@@ -34,7 +35,7 @@ def _expect_bad(tmp_path, text: str, field: str):
     f = tmp_path / "s.toml"
     f.write_text(text)
     out = tmp_path / "out"
-    p = cli("simulate", f, "--out", out)
+    p = cli_in_process("simulate", f, "--out", out)
     assert p.returncode == 2, (p.stdout, p.stderr)
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: "), p.stderr

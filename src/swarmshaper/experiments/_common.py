@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -35,7 +36,8 @@ def run_parallel(
     jobs
         The jobs (trials).
     workers
-        Worker processes; default the number of CPUs, at most 4.
+        Worker processes; default the number of CPUs, at most 4.  With one
+        worker (or one job) the trials run in this process.
     progress
         A callback, called as ``progress(label, done, len(jobs))`` before the
         first trial ends and after each one; or ``True`` for a tqdm bar of its
@@ -60,8 +62,11 @@ def run_parallel(
     out: list[Any] = []
     if tell is not None:
         tell(label, 0, len(jobs))
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        for r in pool.map(fn, jobs, chunksize=chunksize):
+    # one worker, or one job: in this process (no pool to start, nothing pickled);
+    # every trial is a function of its job alone, so the results are the same
+    results = map(fn, jobs) if workers == 1 or len(jobs) <= 1 else None
+    with ProcessPoolExecutor(max_workers=workers) if results is None else nullcontext() as pool:
+        for r in results if results is not None else pool.map(fn, jobs, chunksize=chunksize):
             out.append(r)
             if bar is not None:
                 bar.update()
