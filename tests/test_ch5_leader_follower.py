@@ -339,7 +339,7 @@ def test_twenty_random_starts_per_scenario_reach_the_polygon_without_collisions(
     """Section 5.7's three teams, seeds 0-19 each (the issue's 20 seeds)."""
     from swarmshaper.experiments.ch5 import avoidance_table
 
-    for r in avoidance_table(20, (method,), workers=2):
+    for r in avoidance_table(20, (method,), workers=1):  # in this process: xdist has the cores
         assert r["converged"] == 20, r
         assert r["runs_with_collision"] == 0 and r["runs_with_border_violation"] == 0, r
         assert r["min_separation"] > 0, r

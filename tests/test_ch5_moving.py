@@ -230,7 +230,7 @@ def test_a_missing_plan_file(tmp_path):
 def test_avoidance_table_counts_the_runs_it_made():
     from swarmshaper.experiments.ch5 import _metrics, avoidance_table
 
-    rows = avoidance_table(1, ("cones", "none"), workers=2)
+    rows = avoidance_table(1, ("cones", "none"), workers=1)
     assert [(r["team"][:10], r["method"]) for r in rows[:2]] == [
         ("Scenario 1", "cones"),
         ("Scenario 1", "none"),

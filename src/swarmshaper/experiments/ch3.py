@@ -297,7 +297,11 @@ def _team_one(args: tuple[str, str, int, float | None]) -> dict[str, Any]:
         if kind == "growth"
         else failure_scenario(protocol, seed=seed, **kw)
     )
-    m = run(sc).metrics
+    return _team_row(kind, protocol, seed, run(sc).metrics)
+
+
+def _team_row(kind: str, protocol: str, seed: int, m: dict[str, Any]) -> dict[str, Any]:
+    """A growth or failure run's row of ``teams.md``, from its metrics."""
     rec = m.get("recoveries") or []
     row = {"kind": kind, "protocol": protocol, "seed": seed}
     row |= {k: m.get(k) for k in _KEYS}
@@ -498,11 +502,16 @@ def reproduce(
     # growth and failure: one recorded run each, then the fractions over team_seeds
     from swarmshaper.runner import run
 
+    # the recorded runs are seed 0 of VARIANTS[1]: their rows come from them, not run again
+    # (the recorder's sampling does not steer a run: the same metrics)
+    recorded: dict[tuple[str, str, int], dict[str, Any]] = {}
     for kind, build in (("growth", growth_scenario), ("failure", failure_scenario)):
         sc = _recorded(
             build(VARIANTS[1], seed=0, **({} if team_t_max is None else {"t_max": team_t_max})), 5
         )
         res = run(sc)
+        if team_seeds > 0:
+            recorded[(kind, VARIANTS[1], 0)] = _team_row(kind, VARIANTS[1], 0, res.metrics)
         fig, axes = plt.subplots(1, 2, figsize=(12, 5.5))
         plot_paths(res.recording, axes[0], title=f"{kind}: {VARIANTS[1]}, seed 0", labels=False)
         plot_team_size(res.recording, axes[1])
@@ -514,9 +523,12 @@ def reproduce(
         for kind in ("growth", "failure")
         for k in range(team_seeds)
     ]
-    teams = run_parallel(
-        _team_one, jobs, workers=workers, progress=progress, label="growth/failure seeds"
+    todo = [j for j in jobs if j[:3] not in recorded]
+    done = run_parallel(
+        _team_one, todo, workers=workers, progress=progress, label="growth/failure seeds"
     )
+    by_job = dict(zip((j[:3] for j in todo), done, strict=True)) | recorded
+    teams = [by_job[j[:3]] for j in jobs]
     md = [
         f"# Robots joining and leaving: {team_seeds} seeds each, {VARIANTS[1]} and {SEEDED}",
         "",
