@@ -18,6 +18,7 @@ from swarmshaper import formations as fm
 from swarmshaper.engine.adapters import ADAPTERS
 from swarmshaper.engine.brain import Brain, BrainContext
 from swarmshaper.engine.dynamics import DYNAMICS
+from swarmshaper.engine.faults import FAULTS
 from swarmshaper.engine.measure import MEASURES
 from swarmshaper.engine.safety import SAFETY, SafetyContext
 from swarmshaper.engine.sensors import SENSORS
@@ -204,6 +205,7 @@ def build_simulation(
         adapter=adapter,
         safety=safety,
         events=sc.events,
+        faults=[FAULTS.get(f.name)(f.options) for f in sc.faults],
         radius=sc.robot_radius,
         arena=sc.arena,
         sensors=sensors,

@@ -512,6 +512,87 @@ def reproduce_ch6(out_dir: Path, no_video: bool) -> None:
         click.echo(f"wrote {p}")
 
 
+def _names(text: str | None) -> tuple[str, ...] | None:
+    """A comma-separated list of names (None: not given)."""
+    if text is None:
+        return None
+    return tuple(x.strip() for x in text.split(",") if x.strip())
+
+
+@reproduce.command("faults", short_help="Every protocol on its chapter's task under faults.")
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("out/faults"),
+    show_default=True,
+    help="Folder (created) for faults.md and faults.json.",
+)
+@click.option(
+    "--seeds",
+    type=click.IntRange(1, 10_000),
+    default=100,
+    show_default=True,
+    help="Runs per protocol and case.",
+)
+@click.option(
+    "--protocols",
+    default=None,
+    metavar="NAMES",
+    help="Comma-separated protocols to run (default: every registered protocol).",
+)
+@click.option(
+    "--cases",
+    default=None,
+    metavar="NAMES",
+    help="Comma-separated cases among noise, loss, missed, removal, motors "
+    "(default: all; the fault-free runs always run).",
+)
+def reproduce_faults(out_dir: Path, seeds: int, protocols: str | None, cases: str | None) -> None:
+    """Fault-free and faulty success rates of every protocol (docs/RELIABILITY.md).
+
+    Faults: 0.2 m sensing noise, 20% message loss (protocols that communicate),
+    neighbours missed with probability 0.1 per step, 20% of the robots removed at
+    half the median fault-free time to formation (not for fixed teams), 10% of
+    the robots with motors failed at a random time.
+    """
+    from swarmshaper.experiments.faults import CASES, chapter_of, reproduce
+    from swarmshaper.outdir import check_out_dir
+    from swarmshaper.protocols import PROTOCOLS
+
+    chosen = _names(protocols)
+    picked = _names(cases)
+    try:
+        check_out_dir(out_dir)
+        for name in chosen or ():
+            try:
+                PROTOCOLS.get(name)
+            except InputError as e:
+                raise InputError("--protocols", e.problem) from None
+            if chapter_of(name) is None:
+                raise InputError("--protocols", f"protocol '{name}' has no chapter task")
+        for c in picked or ():
+            if c not in CASES:
+                raise InputError("--cases", f"unknown case '{c}'; valid: {', '.join(CASES[1:])}")
+    except InputError as e:
+        _fail_input(e)
+    if chosen is not None and not chosen:
+        _fail_input(InputError("--protocols", "name at least one protocol"))
+    close, update = _progress(True)
+    try:
+        paths = reproduce(
+            out_dir,
+            seeds=seeds,
+            protocols=chosen,
+            cases=CASES if picked is None else picked,
+            progress=update,
+        )
+    finally:
+        close()
+    for p in paths:
+        click.echo(f"wrote {p}")
+
+
 @cli.group()
 def bench() -> None:
     """Measure the engine on this machine."""

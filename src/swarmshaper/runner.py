@@ -240,6 +240,8 @@ def result_of(scenario: Scenario, sim: Any, out: Any = None) -> RunResult:
         if key in summ:
             values[key] = summ[key]
     values.update(objective.metrics(scenario, sim, out, summ))
+    if getattr(sim, "faults", None):  # only runs with faults have the key
+        values["faults"] = [f.summary() for f in sim.faults]
     metrics = {k: values.pop(k) for k in KEY_ORDER if k in values}
     metrics.update(values)
     out.recording.meta.update(start=sim.start.tolist())

@@ -27,6 +27,7 @@ from swarmshaper.engine.adapters import ADAPTERS
 from swarmshaper.engine.comms import CommsParams
 from swarmshaper.engine.dynamics import DYNAMICS
 from swarmshaper.engine.events import Join, Leave, TeamEvent
+from swarmshaper.engine.faults import FAULTS
 from swarmshaper.engine.safety import SAFETY
 from swarmshaper.engine.sensors import SENSORS
 from swarmshaper.engine.sensors.neighbours import SensingParams
@@ -148,6 +149,7 @@ class ScenarioModel(StrictModel):
     arena: ArenaModel | None = None
     events: list[EventModel] = []
     safety: list[dict[str, Any]] = []
+    faults: list[dict[str, Any]] = []
     avoidance: dict[str, Any] | None = None
     stop: StopModel = StopModel()
     protocol_options: dict[str, Any] = {}
@@ -206,6 +208,8 @@ class Scenario:
         The ``[[safety]]`` stages, in order.
     events
         Team events in time order.
+    faults
+        The ``[[faults]]`` plug-ins (:mod:`swarmshaper.engine.faults`), in order.
     robot_radius
         Body radius of every robot (m).
     initial_points
@@ -243,6 +247,7 @@ class Scenario:
     adapter: PluginSpec | None = None
     safety: tuple[PluginSpec, ...] = ()
     events: tuple[TeamEvent, ...] = ()
+    faults: tuple[PluginSpec, ...] = ()
     robot_radius: float = 0.0
     initial_points: np.ndarray | None = None
     arena: tuple[float, float, float, float] | None = None
@@ -423,6 +428,21 @@ def _events(
     return tuple(out)
 
 
+def _faults(m: ScenarioModel, t_max: float) -> tuple[PluginSpec, ...]:
+    """The ``[[faults]]`` tables: each fault's options validated by its plug-in, then
+    its load-time check (``Fault.check_setup``), the field named ``faults[k].<key>``."""
+    out = []
+    for k, table in enumerate(m.faults):
+        f = f"faults[{k}]"
+        spec = _plugin_options(FAULTS, table, "kind", f)
+        try:
+            FAULTS.get(spec.name).check_setup(spec.options, t_max)
+        except InputError as e:
+            raise InputError(f"{f}.{e.field}", e.problem) from None
+        out.append(spec)
+    return tuple(out)
+
+
 def _check_sizes(m: ScenarioModel, lim: Limits, n: int, n_joins: int, dt: float) -> None:
     """Refuse runs that could never finish or fit, naming the limit and how to raise it."""
     steps = m.stop.t_max / dt
@@ -533,6 +553,7 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
     points = objective.initial_claims(r.points, n)
     t_max = m.stop.t_max
     events = _events(m, n, t_max, proto_cls.fixed_team, r.radius)
+    faults = _faults(m, t_max)
     n_joins = sum(e.size for e in events if isinstance(e, Join))
     _check_sizes(m, lim, n, n_joins, dt)
     arena = None
@@ -589,6 +610,7 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
         adapter=adapter,
         safety=safety,
         events=events,
+        faults=faults,
         robot_radius=float(r.radius),
         initial_points=points,
         arena=arena,

@@ -168,14 +168,15 @@ class Channel:
         """Deliver a decision made mid-step (sequential schedule, zero delay).
 
         The links on which the sender is heard are the reverses of its own
-        row's links (sensing is symmetric), found by binary search.  Updates
-        ``held`` and ``ids`` (``(E,)`` payloads and sender ids per link) in
-        place and returns the updated link indices.
+        row's links (sensing is symmetric), found by binary search, or, when
+        a fault has dropped links, the links that see it
+        (:meth:`~swarmshaper.engine.sensors.neighbours.Links.incoming`).
+        Updates ``held`` and ``ids`` (``(E,)`` payloads and sender ids per
+        link) in place and returns the updated link indices.
         """
         if self.params.delay != 0 or self._delivered is None:
             return np.empty(0, dtype=np.intp)
-        a, b = links.offsets[sender_row], links.offsets[sender_row + 1]
-        idx = links.reverse(np.arange(a, b))
+        idx = links.incoming(sender_row)
         idx = idx[self._delivered[idx]]
         held[idx] = payload
         ids[idx] = sender_uid

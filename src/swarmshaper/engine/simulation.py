@@ -41,6 +41,7 @@ from swarmshaper.engine.comms import Channel, CommsParams
 from swarmshaper.engine.dynamics import Dynamics
 from swarmshaper.engine.dynamics.single_integrator import SingleIntegrator
 from swarmshaper.engine.events import Join, Leave, TeamEvent
+from swarmshaper.engine.faults import Fault, FaultSetup
 from swarmshaper.engine.localview import LocalView, ViewBatch
 from swarmshaper.engine.measure import (
     DEFAULT_MEASURES,
@@ -162,6 +163,9 @@ class Simulation:
         Stages applied after each brain's own ``default_safety`` stages.
     events
         Team events (joins and leaves).
+    faults
+        Fault plug-ins (:mod:`swarmshaper.engine.faults`): links the sensor
+        misses, motors that fail.  None: the run is exactly the fault-free run.
     role, radius, headings
         ``(n,)`` role names or codes, body radii (m) and initial headings.
     arena
@@ -215,6 +219,7 @@ class Simulation:
         adapter: Adapter | None = None,
         safety: Sequence[SafetyStage] = (),
         events: Sequence[TeamEvent] = (),
+        faults: Sequence[Fault] = (),
         role: Sequence[str | int] | np.ndarray | None = None,
         radius: np.ndarray | float | None = None,
         headings: np.ndarray | None = None,
@@ -240,6 +245,7 @@ class Simulation:
         self.adapter = adapter
         self.safety = list(safety)
         self.events = sorted(events, key=lambda e: e.t)
+        self.faults = list(faults)
         n = self.start.shape[0]
         codes = (
             np.zeros(n, np.int8)
@@ -367,6 +373,10 @@ class Simulation:
         self.n_robots_start = n0
         self._wall0 = time.perf_counter()
         self._apply_events(0.0)
+        # the faults' streams come after every earlier stream: fault-free runs are unchanged
+        setup = FaultSetup(self.world, self.stop_params.t_max, self.dynamics)
+        for f, ss in zip(self.faults, root.spawn(1)[0].spawn(len(self.faults)), strict=True):
+            f.reset(setup, self._generator(ss))
         for u, p in zip(self.world.uid.tolist(), self.world.positions, strict=True):
             self._start_of.setdefault(int(u), p.copy())
         self.n_robots_start = self.world.n
@@ -456,6 +466,11 @@ class Simulation:
     def _sense(self) -> tuple[Links, ViewBatch]:
         w = self.world
         links = sense(w.positions, self.sensing, self._rng_sense, w.uid)
+        #: the true links, for the measures; the robots see them after the faults
+        self._true_links = links
+        for f in self.faults:
+            if f.acts_on_sensing:
+                links = f.sensed(links, w, self.t)
         if self.tracker is None:
             ids, held = self.channel.receive(links, w.uid, self._rng_comms, w.version)
         else:
@@ -672,7 +687,7 @@ class Simulation:
             override = (rows[order], vals[order], bool(bypass_safety))
         velocity, command, reports = self._control(batch, override)
         self.last_command, self.last_velocity = command, velocity
-        frame = Frame(self.t, k, w, links, command, velocity, self._claims, reports)
+        frame = Frame(self.t, k, w, self._true_links, command, velocity, self._claims, reports)
         series: dict[str, float] = {"step_times": self.t, "n_alive": w.n}
         for m in self._measures.values():
             m.observe(frame)
@@ -686,7 +701,12 @@ class Simulation:
             self.done = True
         else:
             old = w.positions.copy()
+            before = w.state.copy() if any(f.acts_on_plant for f in self.faults) else None
             self.plant.apply(w, command, self.dt)
+            if before is not None:
+                for f in self.faults:
+                    if f.acts_on_plant:
+                        f.moved(w, before, self.t)
             d = w.positions - old
             w.column("path_length")[:] += np.sqrt(np.einsum("ij,ij->i", d, d))
             for m in self._measures.values():

@@ -52,6 +52,14 @@ class Dynamics:
         """``(n, state_dim)`` states after one step under ``command`` ``(n, 2)``."""
         raise NotImplementedError
 
+    def at_rest(self, state: np.ndarray) -> np.ndarray:
+        """``(k, state_dim)`` the same poses at rest (a robot whose motors failed).
+
+        The default copies the states (a model whose state is its pose); a
+        model with speeds in its state zeroes them.
+        """
+        return np.array(state, dtype=float, copy=True)
+
     @staticmethod
     def position(state: np.ndarray) -> np.ndarray:
         """``(n, 2)`` positions of the states."""

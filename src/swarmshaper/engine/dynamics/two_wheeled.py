@@ -184,6 +184,12 @@ class TwoWheeled(Dynamics):
     def wheels(self, state):
         return state[:, 3:5]
 
+    def at_rest(self, state: np.ndarray) -> np.ndarray:
+        """The same poses with the wheels (and any queued commands) at zero."""
+        out = np.array(state, dtype=float, copy=True)
+        out[:, 3:] = 0.0
+        return out
+
     def applied_wheels(self, state: np.ndarray, command: np.ndarray) -> np.ndarray:
         """Steps 1-4: the ``(n, 2)`` wheel speeds the motors run this period."""
         o = self.options

@@ -67,17 +67,22 @@ class Links:
         "true_displacement",
         "displacement",
         "row_keys",
+        "symmetric",
         "_uid",
         "_uid_keys",
     )
 
-    def __init__(self, observer, target, offsets, true_disp, disp, row_keys, uid) -> None:
+    def __init__(
+        self, observer, target, offsets, true_disp, disp, row_keys, uid, symmetric=True
+    ) -> None:
         self.observer = observer
         self.target = target
         self.offsets = offsets
         self.true_displacement = true_disp
         self.displacement = disp
         self.row_keys = row_keys
+        #: every link has its reverse (False once a fault has dropped some links)
+        self.symmetric = symmetric
         self._uid = uid
         self._uid_keys: np.ndarray | None = None
 
@@ -113,6 +118,33 @@ class Links:
         """
         keys = (self.target[rows].astype(np.int64) << _SHIFT) | self.observer[rows]
         return np.searchsorted(self.row_keys, keys)
+
+    def incoming(self, row: int) -> np.ndarray:
+        """Indices of the links on which robot ``row`` is seen (``target == row``).
+
+        With symmetric links these are the reverses of the robot's own links
+        (a binary search); once a fault has dropped links, a scan.
+        """
+        if self.symmetric:
+            return self.reverse(np.arange(self.offsets[row], self.offsets[row + 1]))
+        return np.flatnonzero(self.target == row)
+
+    def subset(self, keep: np.ndarray) -> Links:
+        """The links where ``keep`` ``(E,)`` is True, in the same order (not symmetric)."""
+        obs = self.observer[keep]
+        out = Links(
+            obs,
+            self.target[keep],
+            np.searchsorted(obs, np.arange(self.n + 1)),
+            self.true_displacement[keep],
+            self.displacement[keep],
+            self.row_keys[keep],
+            self._uid,
+            symmetric=False,
+        )
+        if self._uid_keys is not None:
+            out._uid_keys = self._uid_keys[keep]
+        return out
 
 
 def pairs_within(positions: np.ndarray, radius: float) -> np.ndarray:
