@@ -334,15 +334,24 @@ def test_translating_the_team_and_arena_changes_no_relative_trajectory():
     assert a.metrics["t_formation"] == b.metrics["t_formation"]
 
 
+def _teams():
+    from swarmshaper.experiments.ch5 import TEAMS
+
+    return list(TEAMS)
+
+
+@pytest.mark.parametrize("team", _teams())
 @pytest.mark.parametrize("method", ["cones", "barrier"])
-def test_twenty_random_starts_per_scenario_reach_the_polygon_without_collisions(method):
-    """Section 5.7's three teams, seeds 0-19 each (the issue's 20 seeds)."""
+def test_twenty_random_starts_per_scenario_reach_the_polygon_without_collisions(method, team):
+    """Section 5.7's three teams, seeds 0-19 each (the issue's 20 seeds); one test per
+    team, so that the workers share them."""
     from swarmshaper.experiments.ch5 import avoidance_table
 
-    for r in avoidance_table(20, (method,), workers=1):  # in this process: xdist has the cores
-        assert r["converged"] == 20, r
-        assert r["runs_with_collision"] == 0 and r["runs_with_border_violation"] == 0, r
-        assert r["min_separation"] > 0, r
+    (r,) = avoidance_table(20, (method,), workers=1, teams=(team,))
+    assert r["team"] == team and r["runs"] == 20, r
+    assert r["converged"] == 20, r
+    assert r["runs_with_collision"] == 0 and r["runs_with_border_violation"] == 0, r
+    assert r["min_separation"] > 0, r
 
 
 def test_without_avoidance_bodies_collide_so_the_test_above_can_fail():

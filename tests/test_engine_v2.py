@@ -336,7 +336,7 @@ def test_chapter_2_on_two_wheeled_robots():
     """ch2-conflict-plus through the near-identity adapter, 20 seeds (docs/design.md)."""
     from swarmshaper.experiments._common import run_parallel
 
-    runs = run_parallel(_ch2_on_wheels, list(range(20)), workers=1)  # xdist has the cores
+    runs = run_parallel(_ch2_on_wheels, list(range(20)), workers=2)
     assert all(model == "two-wheeled" for _, model in runs)
     assert sum(ok for ok, _ in runs) >= 18  # measured: 19 of 20 within 0.1 m (docs/design.md)
 

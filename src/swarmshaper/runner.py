@@ -16,6 +16,7 @@ import numpy as np
 
 from swarmshaper.build import build_simulation, seeds, start_positions
 from swarmshaper.engine.recorder import Recording
+from swarmshaper.objectives.base import round_time
 from swarmshaper.scenario import Scenario, load_scenario
 
 __all__ = [
@@ -223,7 +224,7 @@ def result_of(scenario: Scenario, sim: Any, out: Any = None) -> RunResult:
         "protocol": scenario.protocol,
         "seed": scenario.seed,
         "n_robots": scenario.n_robots + objective.extra_robots,
-        "sim_time": _round(out.sim_time),
+        "sim_time": round_time(out.sim_time),
         "steps": out.steps,
         "total_path_length": float(x["path_lengths"].sum()),
         "min_pair_distance": summ["min_pair_distance"],
@@ -246,10 +247,6 @@ def result_of(scenario: Scenario, sim: Any, out: Any = None) -> RunResult:
     metrics.update(values)
     out.recording.meta.update(start=sim.start.tolist())
     return RunResult(metrics=metrics, recording=out.recording, start=sim.start, objective=objective)
-
-
-def _round(t: float | None) -> float | None:
-    return None if t is None else round(float(t), 10)
 
 
 def run_file(path: str | Path, *, seed: int | None = None) -> RunResult:

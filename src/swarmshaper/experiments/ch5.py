@@ -95,14 +95,17 @@ def avoidance_table(
     *,
     workers: int | None = None,
     progress: bool | Progress | None = False,
+    teams: tuple[str, ...] | None = None,
 ) -> list[dict[str, Any]]:
-    """One row per team and avoidance method over seeds ``0..seeds-1``."""
-    jobs = [(t, m, s) for t in TEAMS for m in methods for s in range(seeds)]
+    """One row per team (``teams``, default every one of :data:`TEAMS`) and
+    avoidance method over seeds ``0..seeds-1``."""
+    teams = tuple(TEAMS) if teams is None else tuple(teams)
+    jobs = [(t, m, s) for t in teams for m in methods for s in range(seeds)]
     runs = run_parallel(
         _metrics, jobs, workers=workers, progress=progress, label="avoidance table runs"
     )
     rows = []
-    for t in TEAMS:
+    for t in teams:
         for meth in methods:
             ms = [r for r in runs if r["team"] == t and r["method"] == meth]
             tf = [r["t_formation"] for r in ms if r["t_formation"] is not None]

@@ -34,7 +34,7 @@ import numpy as np
 from swarmshaper.errors import InputError
 from swarmshaper.registry import Registry
 
-__all__ = ["OBJECTIVES", "Objective", "ResolveInput", "Team", "fmt"]
+__all__ = ["OBJECTIVES", "Objective", "ResolveInput", "Team", "fmt", "round_time", "verdict"]
 
 
 @dataclass(frozen=True)
@@ -212,10 +212,7 @@ class Objective:
 
     def summary_line(self, m: dict[str, Any]) -> str:
         """The one-line plain-text result ``swarmshaper simulate`` prints."""
-        return (
-            f"{'converged' if m['converged'] else 'NOT converged'} ({m['outcome']}); "
-            f"sim_time={m['sim_time']} s"
-        )
+        return verdict(m) + f"sim_time={m['sim_time']} s"
 
     def figure(self, recording: Any, metrics: dict[str, Any], path: Any) -> None:
         """Write the run's ``trajectories.png`` (a path or binary file)."""
@@ -228,6 +225,16 @@ class Objective:
 
 #: kind -> objective class
 OBJECTIVES: Registry[type[Objective]] = Registry("objective", "protocol")
+
+
+def round_time(t: float | None) -> float | None:
+    """A time for the summary (s), rounded to 1e-10 s against float noise; None stays."""
+    return None if t is None else round(float(t), 10)
+
+
+def verdict(m: dict[str, Any], yes: str = "converged", no: str = "NOT converged") -> str:
+    """The start of a summary line: whether the objective was reached, and the outcome."""
+    return f"{yes if m['converged'] else no} ({m['outcome']}); "
 
 
 def fmt(value: Any, spec: str) -> str:

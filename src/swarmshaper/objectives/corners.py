@@ -24,7 +24,8 @@ from pydantic import Field
 from scipy.optimize import linear_sum_assignment, minimize_scalar
 
 from swarmshaper.errors import InputError
-from swarmshaper.objectives.base import OBJECTIVES, Objective, ResolveInput, Team, fmt
+from swarmshaper.measures.leader_follower import SUMMARY_KEYS
+from swarmshaper.objectives.base import OBJECTIVES, Objective, ResolveInput, Team, fmt, verdict
 from swarmshaper.objectives.tables import (
     Length,
     Point,
@@ -105,20 +106,7 @@ class CornersObjective(Objective):
         "reference_path_length",
         "path_ratio",
         "reference_method",
-        "collisions",
-        "collision_pairs",
-        "border_violations",
-        "min_separation",
-        "final_displacement_error",
-        "final_angle_error",
-        "t_formation",
-        "follower_uids",
-        "tracking_error_mean",
-        "tracking_error_max",
-        "tracking_lag",
-        "tracking_lag_s",
-        "tracking_time",
-        "error_series",
+        *SUMMARY_KEYS,
     )
 
     corners: Any
@@ -307,8 +295,6 @@ class CornersObjective(Objective):
 
     # -- the result ---------------------------------------------------------------------
     def metrics(self, scenario: Any, sim: Any, out: Any, summary: dict[str, Any]) -> dict[str, Any]:
-        from swarmshaper.measures.leader_follower import SUMMARY_KEYS
-
         x = out.extra
         lf = out.measures["leader_follower"]
         fol = np.isin(x["final_uids"], lf.follower_uids)
@@ -337,8 +323,8 @@ class CornersObjective(Objective):
         disp = [e for e in m.get("final_displacement_error", []) if e is not None]
         ang = [e for e in m.get("final_angle_error", []) if e is not None]
         return (
-            f"{'cornered' if m['converged'] else 'NOT cornered'} ({m['outcome']}); "
-            f"t_formation={m.get('t_formation')} sim_time={m['sim_time']} s; "
+            verdict(m, "cornered", "NOT cornered")
+            + f"t_formation={m.get('t_formation')} sim_time={m['sim_time']} s; "
             f"collisions {m.get('collisions')}, border violations {m.get('border_violations')}; "
             f"final error max {fmt(max(disp) if disp else None, '.3g')} m, "
             f"angle max {fmt(max(ang) if ang else None, '.3g')} rad; "
@@ -392,22 +378,85 @@ def random_followers(
     if np.any(hi < lo):
         raise InputError("robots.radius", "the bodies do not fit in the arena")
     gap = 2 * r + scenario.min_spacing
-    placed = [p for p in lead]
-    out = []
-    for k in range(scenario.n_robots):
-        for _ in range(scenario.max_tries):
-            p = lo + (hi - lo) * rng.random(2)
-            if all(np.hypot(*(p - q)) >= gap for q in placed):
-                break
-        else:
+    n, m0 = int(scenario.n_robots), lead.shape[0]
+    buf = np.empty((m0 + n, 2))
+    buf[:m0] = lead
+    near = _Placed(buf, m0)
+    # a draw within round-off of the gap is decided by the exact test
+    tol = 1e-9 * (gap + float(np.abs(np.concatenate([lo, hi, lead.ravel()])).max()))
+    bg = rng.bit_generator
+    ahead = isinstance(bg, np.random.PCG64)
+    block = 8
+    for k in range(n):
+        placed = buf[: m0 + k]
+        p, used = None, 0
+        while p is None and used < scenario.max_tries:
+            # blocks of draws, exactly the rng.random(2) of one try at a time; a PCG64
+            # generator is then put back to just after the try taken
+            b = min(block if ahead else 1, scenario.max_tries - used)
+            state = bg.state if ahead else None
+            cand = lo + (hi - lo) * rng.random((b, 2))
+            d = near.query(cand)
+            for t in np.flatnonzero(d >= gap - tol).tolist():
+                q = cand[t]
+                if d[t] >= gap + tol or bool(np.all(np.hypot(*(placed - q).T) >= gap)):
+                    p = q
+                    if ahead and t < b - 1:
+                        _rewind(bg, state, 2 * (t + 1))
+                    used += t + 1
+                    break
+            else:
+                used += b
+            block = min(2 * block, 1024)
+        if p is None:
             raise InputError(
                 "robots.count",
                 f"robot {k} found no free place in {scenario.max_tries} tries "
                 "(fewer robots, a larger arena or region, or more robots.max_tries)",
             )
-        placed.append(p)
-        out.append(p)
-    return np.array(out).reshape(-1, 2)
+        block = min(1024, max(8, 2 * used))
+        buf[m0 + k] = p
+        near.grow(m0 + k + 1)
+    return buf[m0:].copy()
+
+
+def _rewind(bg: np.random.PCG64, state: dict, draws: int) -> None:
+    """Put ``bg`` ``draws`` 64-bit draws after ``state`` (its cached 32-bit half kept:
+    doubles do not touch it)."""
+    bg.state = state
+    bg.advance(int(draws))
+    s = bg.state
+    s["has_uint32"], s["uinteger"] = state["has_uint32"], state["uinteger"]
+    bg.state = s
+
+
+class _Placed:
+    """Distance to the nearest placed body centre: a KD-tree over all but the newest
+    few, which are checked by brute force (rebuilt every 512)."""
+
+    def __init__(self, buf: np.ndarray, n: int) -> None:
+        self.buf = buf
+        self._build(n)
+
+    def _build(self, n: int) -> None:
+        from scipy.spatial import cKDTree
+
+        self.tree = cKDTree(self.buf[:n], balanced_tree=False, compact_nodes=False)
+        self.n_tree = self.n = n
+
+    def grow(self, n: int) -> None:
+        self.n = n
+        if n - self.n_tree >= 512:
+            self._build(n)
+
+    def query(self, p: np.ndarray) -> np.ndarray:
+        """``(k,)`` distances from ``p`` ``(k, 2)`` to the nearest placed centre."""
+        d = np.asarray(self.tree.query(p)[0], dtype=float)
+        if self.n > self.n_tree:
+            r = self.buf[self.n_tree : self.n]
+            near = ((p[:, None, :] - r[None, :, :]) ** 2).sum(axis=2).min(axis=1)
+            d = np.minimum(d, np.sqrt(near))
+        return d
 
 
 # -- the leaders' path -------------------------------------------------------------------
@@ -440,15 +489,15 @@ def _leader_motion(
     if lm.waypoints is not None:
         wp = np.asarray(lm.waypoints, dtype=float)
         check_coords(wp, "leaders.waypoints")
-        for k, w in enumerate(wp):
-            try:
-                _inside(w + spread, r, arena, "leaders.positions")
-            except InputError:
-                raise InputError(
-                    f"leaders.waypoints[{k}]",
-                    f"({w[0]:g}, {w[1]:g}) takes a leader's body outside arena.bounds "
-                    f"{list(arena or ())}",
-                ) from None
+        k = _first_outside(wp, spread, r, arena)
+        if k is not None:
+            w = wp[k]
+            raise InputError(
+                f"leaders.waypoints[{k}]",
+                f"({w[0]:g}, {w[1]:g}) takes a leader's body outside arena.bounds "
+                f"{list(arena or ())}",
+            )
+        # sampled every 0.05 m, or evenly coarser beyond MAX_PATH_SAMPLES samples
         path = leader_polyline(np.vstack([centre, wp]), 0.05)
     else:
         path, obstacles = _planned_path(lm.plan, centre, base)
@@ -467,6 +516,25 @@ def _leader_motion(
         goal_tolerance=float(lm.goal_tolerance),
         obstacles=obstacles,
     )
+
+
+def _first_outside(
+    wp: np.ndarray, spread: np.ndarray, r: float, arena: tuple[float, float, float, float] | None
+) -> int | None:
+    """The first waypoint at which some leader's body (centre ``w + spread``) is not
+    inside the arena, by :func:`_inside`'s test, vectorised in chunks; or None."""
+    if arena is None:
+        return None
+    xmin, ymin, xmax, ymax = arena
+    step = max(1, 1_000_000 // max(1, spread.shape[0]))
+    for s in range(0, wp.shape[0], step):
+        p = wp[s : s + step, None, :] + spread[None, :, :]
+        out = (p[..., 0] - r < xmin) | (p[..., 0] + r > xmax)
+        out |= (p[..., 1] - r < ymin) | (p[..., 1] + r > ymax)
+        hit = np.flatnonzero(out.any(axis=1))
+        if hit.size:
+            return s + int(hit[0])
+    return None
 
 
 def _outside_rows(

@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from swarmshaper.errors import InputError
-from swarmshaper.objectives.base import OBJECTIVES, Objective, ResolveInput, fmt
+from swarmshaper.objectives.base import OBJECTIVES, Objective, ResolveInput, fmt, verdict
 
 __all__ = ["GoalObjective"]
 
@@ -48,8 +48,8 @@ class GoalObjective(Objective):
 
     def summary_line(self, m: dict[str, Any]) -> str:
         return (
-            f"{'goal reached' if m['converged'] else 'goal NOT reached'} ({m['outcome']}); "
-            f"time to goal {fmt(m['time_to_goal'], '.4g')} s, sim_time={m['sim_time']} s; "
+            verdict(m, "goal reached", "goal NOT reached")
+            + f"time to goal {fmt(m['time_to_goal'], '.4g')} s, sim_time={m['sim_time']} s; "
             f"total path {fmt(m['total_path_length'], '.4g')} m"
         )
 

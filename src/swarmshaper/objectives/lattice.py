@@ -19,7 +19,16 @@ from pydantic import Field
 from scipy.spatial import cKDTree
 
 from swarmshaper.errors import InputError
-from swarmshaper.objectives.base import OBJECTIVES, Objective, ResolveInput, fmt, judge_error
+from swarmshaper.limits import COORD_LIMIT, first_bad_coordinate
+from swarmshaper.objectives.base import (
+    OBJECTIVES,
+    Objective,
+    ResolveInput,
+    fmt,
+    judge_error,
+    round_time,
+    verdict,
+)
 from swarmshaper.objectives.tables import Length, Point, foreign_keys, validate_table
 from swarmshaper.options import StrictModel
 
@@ -102,6 +111,18 @@ class LatticeObjective(Objective):
         ]
         if len(kinds) != 1:
             raise InputError("formation", "give exactly one of lattice, a and b, or delta_upsilon")
+        # beyond the coordinate bound the lattice arithmetic overflows (a 1e308 generator
+        # read as collinear): refuse it as every other coordinate is refused
+        for key in ("a", "b", "delta_upsilon"):
+            value = getattr(f, key)
+            bad = None if value is None else first_bad_coordinate(value)
+            if bad is not None:
+                where = f"formation.{key}" + (f"[{bad[0]}]" if key == "delta_upsilon" else "")
+                raise InputError(
+                    where,
+                    f"coordinate beyond the supported bound of {COORD_LIMIT:g} m "
+                    "(distances would lose the precision the geometry needs; use a local frame)",
+                )
         opts = {"compactness": f.compactness}
         try:
             if f.lattice == "thesis-3-26":
@@ -151,8 +172,8 @@ class LatticeObjective(Objective):
             "one_to_one": extra["one_to_one"],
             "formation_error": extra["formation_error"],
             "shape_error": extra["shape_error"],
-            "t_s": _round(summary.get("t_s_edges")),
-            "t_converged": _round(lattice.t_converged),
+            "t_s": round_time(summary.get("t_s_edges")),
+            "t_converged": round_time(lattice.t_converged),
             "reference_path_length": extra["reference_path_length"],
             "path_ratio": extra["path_ratio"],
             "outcome": extra["outcome"],
@@ -167,8 +188,8 @@ class LatticeObjective(Objective):
 
     def summary_line(self, m: dict[str, Any]) -> str:
         return (
-            f"{'converged' if m['converged'] else 'NOT converged'} ({m['outcome']}); "
-            f"t_converged={m['t_converged']} t_s={m['t_s']} sim_time={m['sim_time']} s; "
+            verdict(m)
+            + f"t_converged={m['t_converged']} t_s={m['t_s']} sim_time={m['sim_time']} s; "
             f"lattice defects {m['lattice_defects']}, "
             f"formation error {fmt(m['formation_error'], '.3g')} m, "
             f"shape error {fmt(m['shape_error'], '.3g')} m; "
@@ -183,10 +204,6 @@ class LatticeObjective(Objective):
 
     def reward(self, sim: Any) -> float:
         return judge_error(sim, "lattice")
-
-
-def _round(t: float | None) -> float | None:
-    return None if t is None else round(float(t), 10)
 
 
 # -- end-of-run metrics (an omniscient observer's) --------------------------------------

@@ -27,6 +27,8 @@ from swarmshaper.objectives.base import (
     ResolveInput,
     fmt,
     judge_error,
+    round_time,
+    verdict,
 )
 from swarmshaper.objectives.tables import (
     Length,
@@ -102,9 +104,9 @@ def build_map(
                 f"{len(f.points)} points exceed the limit of {max_points} "
                 "(raise [limits] max_points)",
             )
-        D = fm.validate_formation(f.points, n_robots=n_robots, field="formation.points")
-        check_coords(D, "formation.points")
-        return D
+        # the bound first: validating builds a KD-tree, which overflows near 1e308
+        check_coords(np.asarray(f.points, dtype=float).reshape(-1, 2), "formation.points")
+        return fm.validate_formation(f.points, n_robots=n_robots, field="formation.points")
     n = f.n if f.n is not None else n_robots
     if n is None:
         raise InputError("formation.n", "required with 'shape' or 'image' (or give robots.count)")
@@ -250,9 +252,9 @@ class MapObjective(Objective):
             "one_to_one": extra["one_to_one"],
             "formation_error": ferr,
             "shape_error": extra["shape_error"],
-            "t_m": _round(assign.t_m),
-            "t_s": _round(assign.t_s),
-            "t_converged": _round(assign.t_converged),
+            "t_m": round_time(assign.t_m),
+            "t_s": round_time(assign.t_s),
+            "t_converged": round_time(assign.t_converged),
             "reference_path_length": extra["reference_path_length"],
             "path_ratio": extra["path_ratio"],
             "remaps": out.remaps,
@@ -270,8 +272,7 @@ class MapObjective(Objective):
 
     def summary_line(self, m: dict[str, Any]) -> str:
         return (
-            f"{'converged' if m['converged'] else 'NOT converged'} ({m['outcome']}); "
-            f"t_m={m['t_m']} t_s={m['t_s']} sim_time={m['sim_time']} s; "
+            verdict(m) + f"t_m={m['t_m']} t_s={m['t_s']} sim_time={m['sim_time']} s; "
             f"formation error {fmt(m['formation_error'], '.3g')} m, "
             f"shape error {fmt(m['shape_error'], '.3g')} m; "
             f"path ratio {fmt(m['path_ratio'], '.3f')}; remaps {m['remaps']}"
@@ -284,10 +285,6 @@ class MapObjective(Objective):
 
     def reward(self, sim: Any) -> float:
         return judge_error(sim, "assignment")
-
-
-def _round(t: float | None) -> float | None:
-    return None if t is None else round(float(t), 10)
 
 
 # -- end-of-run metrics (an omniscient observer's) --------------------------------------
