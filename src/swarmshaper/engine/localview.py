@@ -374,7 +374,8 @@ def _runs(offsets: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray
     counts = np.diff(offsets)[rows]
     new = np.zeros(rows.size + 1, dtype=np.intp)
     np.cumsum(counts, out=new[1:])
-    idx = np.concatenate(
-        [np.arange(offsets[r], offsets[r + 1]) for r in rows.tolist()] or [[]]
-    ).astype(np.intp)
+    # each row's run, start to end, in row order: one arange shifted per run
+    idx = (np.arange(new[-1], dtype=np.intp) + np.repeat(offsets[rows] - new[:-1], counts)).astype(
+        np.intp
+    )
     return idx, new
