@@ -132,6 +132,9 @@ class _Group:
         self.workspace = Workspace()
         #: the optional sensors' arrays these robots receive
         self.keys = keys
+        #: the group's rows, and the (world, version) they were found for
+        self.rows: np.ndarray | None = None
+        self.rows_key: tuple[int, int] | None = None
 
 
 class Simulation:
@@ -457,10 +460,15 @@ class Simulation:
         return self._brains_by_role.get(int(self.world.role[r]), self._default_brain)
 
     def _group_rows(self, g: _Group) -> np.ndarray | None:
-        """Rows of group g, or None when it covers every robot."""
+        """Rows of group g, or None when it covers every robot (kept until the team
+        changes: the world's version, or a new world after a reset)."""
         if self._single:
             return None
-        return np.flatnonzero(np.isin(self.world.role, g.roles))
+        key = (id(self.world), self.world.version)
+        if g.rows_key != key:
+            g.rows = np.flatnonzero(np.isin(self.world.role, g.roles))
+            g.rows_key = key
+        return g.rows
 
     # -- sensing -----------------------------------------------------------------------
     def _sense(self) -> tuple[Links, ViewBatch]:
@@ -535,10 +543,24 @@ class Simulation:
 
         Each new robot's brain :meth:`~swarmshaper.engine.brain.Brain.arrive`
         runs on its first view, and its memory is set up on the step after.
+
+        Raises
+        ------
+        ValueError
+            ``positions`` not ``(k, 2)`` or beyond
+            :data:`~swarmshaper.limits.COORD_LIMIT`, or NaN or inf in
+            ``positions``, ``radius`` or ``heading`` (each named).
         """
         pos = np.atleast_2d(np.asarray(positions, dtype=float))
         if pos.ndim != 2 or pos.shape[1] != 2 or pos.shape[0] == 0:
             raise ValueError("positions must be (k, 2)")
+        from swarmshaper.limits import COORD_LIMIT
+
+        _check_finite(pos, "positions", COORD_LIMIT)
+        if radius is not None:
+            _check_finite(radius, "radius")
+        if heading is not None:
+            _check_finite(heading, "heading")
         rad = float(self._radius0.max(initial=0.0) if radius is None else radius)
         heads = None if heading is None else np.full(pos.shape[0], heading)
         state = self.dynamics.initial_state(pos, heads)
@@ -554,18 +576,24 @@ class Simulation:
         return uids
 
     def remove_robots(self, uids: Sequence[int] | np.ndarray) -> None:
-        """Robots leave now: gone from sensing, the channel and the team."""
-        uids = np.unique(np.asarray(uids, dtype=np.int64))
+        """Robots leave now: gone from sensing, the channel and the team.
+
+        Raises
+        ------
+        ValueError
+            For a uid that is not in the team (never was, or has left).
+        """
+        uids = np.unique(np.asarray(uids).reshape(-1))
         if uids.size == 0:
             return
-        rows = self.world.rows_of(uids)
+        rows = self.world.rows_of(uids, "uids")
         for m in self._measures.values():
             m.on_remove(uids, rows, self.world)
         mems = self.world.objects("memory")
         for r in rows.tolist():
             self._exhausted_left += getattr(mems[r], "exhausted", 0)
             self._valid_left += getattr(mems[r], "valid", 0)
-        self.world.remove(uids)
+        self.world.remove(uids, "uids")
         self._claims = self.world.column("claim")
         for g in self._groups:
             g.workspace.clear()
@@ -663,9 +691,28 @@ class Simulation:
         bypass_safety
             True: the given commands skip the safety stages (they still pass
             the adapter).  For a caller that does its own safety, explicitly.
+
+        Raises
+        ------
+        TypeError
+            ``commands`` is not a mapping.
+        ValueError
+            A key that is not the uid of a robot in the team, or a command that
+            is not ``(2,)`` finite numbers; nothing has moved then.
         """
         if self.done:
             raise RuntimeError("the run has ended; reset() to run it again")
+        # checked before anything moves: a refused call leaves the run as it was
+        override = None
+        if commands is not None and not isinstance(commands, Mapping):
+            raise TypeError(
+                f"commands: must be a mapping {{uid: (2,) command}}, not {type(commands).__name__}"
+            )
+        if commands:
+            uids, vals = _command_table(commands)
+            rows = self.world.rows_of(uids, "commands")
+            order = np.argsort(rows)
+            override = (rows[order], vals[order], bool(bypass_safety))
         if self._batch is None:
             self._arriving = np.empty(0, dtype=np.intp)
             self._prepare()
@@ -676,15 +723,6 @@ class Simulation:
         if k > 0:
             self._decide(links, batch)
             self._broadcast()
-        override = None
-        if commands:
-            uids = np.fromiter(commands.keys(), dtype=np.int64, count=len(commands))
-            rows = w.rows_of(uids)
-            vals = np.array([commands[int(u)] for u in uids], dtype=float).reshape(-1, 2)
-            if not np.all(np.isfinite(vals)):
-                raise ValueError("commands: every command must be finite")
-            order = np.argsort(rows)
-            override = (rows[order], vals[order], bool(bypass_safety))
         velocity, command, reports = self._control(batch, override)
         self.last_command, self.last_velocity = command, velocity
         frame = Frame(self.t, k, w, self._true_links, command, velocity, self._claims, reports)
@@ -961,3 +999,45 @@ class Simulation:
                 "path_lengths": w.column("path_length").copy(),
             },
         )
+
+
+def _check_finite(value: Any, name: str, limit: float = np.inf) -> None:
+    """Refuse NaN, inf and (with ``limit``) larger magnitudes in an argument, naming it
+    and the row of a ``(k, 2)`` table (``ValueError``)."""
+    arr = np.asarray(value, dtype=float)
+    flat = arr.reshape(-1)
+    bad = ~np.isfinite(flat) | (np.abs(flat) > limit)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        where = f"[{k // 2}]" if arr.ndim == 2 else ""
+        v = flat[k]
+        why = "must be finite" if not np.isfinite(v) else f"beyond the limit of {limit:g} m"
+        raise ValueError(f"{name}{where}: {why}, got {v}")
+
+
+def _command_table(commands: Mapping[Any, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """``(k,)`` uids and ``(k, 2)`` commands of ``step(commands=...)``, each checked.
+
+    Raises
+    ------
+    ValueError
+        A key that is not an integer uid, or a command that is not finite
+        ``(2,)`` numbers (a scalar is not broadcast).
+    """
+    uids = np.empty(len(commands), dtype=np.int64)
+    vals = np.empty((len(commands), 2))
+    for k, (u, c) in enumerate(commands.items()):
+        if isinstance(u, bool) or not isinstance(u, int | np.integer):
+            raise ValueError(f"commands: keys are robot uids (integers), got {u!r}")
+        try:
+            arr = np.asarray(c, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"commands[{int(u)}]: must be 2 numbers, got {type(c).__name__}"
+            ) from None
+        if arr.shape != (2,):
+            raise ValueError(f"commands[{int(u)}]: must have shape (2,), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"commands[{int(u)}]: every command must be finite, got {arr}")
+        uids[k], vals[k] = int(u), arr
+    return uids, vals
