@@ -53,7 +53,10 @@ def test_emulated_scenario_1_reaches_the_formation_with_no_collision():
 
 
 def test_emulated_path_following_reaches_its_goal():
-    m = run_emulated(_config("lab-follow.toml", 1, loss=0.0, latency_s=0.0)).metrics
+    # a 640 x 480 camera on the same table (the poses' precision at full size is the
+    # Scenario 1 test's; here the follower's path): 2.6x faster, measured
+    cam = {"width": 640, "height": 480, "px_per_m": 300.0}
+    m = run_emulated(_config("lab-follow.toml", 1, loss=0.0, latency_s=0.0, **cam)).metrics
     assert m["reached"] is True
     true = np.array(m["final_true_positions"])
     assert np.hypot(*(true[0] - [0.5, 1.1])) < 0.05
