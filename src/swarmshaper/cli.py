@@ -17,6 +17,11 @@ from swarmshaper.errors import InputError
 __all__ = ["main"]
 
 
+#: a scenario seed on the command line: the range of the file's ``seed`` key, so that a
+#: seed out of range is blamed on ``--seed``, not on the file
+SEED = click.IntRange(min=0, max=2**63 - 1)
+
+
 def _fail_input(err: InputError) -> None:
     click.echo(f"error: {err.line()}", err=True)
     sys.exit(2)
@@ -82,7 +87,7 @@ def cli() -> None:
 @cli.command()
 @click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
 @click.option(
-    "--seed", type=click.IntRange(min=0), default=None, help="Override the scenario's seed."
+    "--seed", type=SEED, default=None, help="Override the scenario's seed (0 <= N < 2**63)."
 )
 @click.option(
     "--out",
@@ -628,7 +633,7 @@ def bench() -> None:
 )
 @click.option(
     "--seed",
-    type=click.IntRange(min=0),
+    type=SEED,
     default=0,
     show_default=True,
     help="Seed of the formation, the start and the run.",

@@ -38,7 +38,11 @@ dynamics; for two-wheeled robots a wheel-speed increment ``(2,)``, the
 ``max_wheel_change``).  The actions take the brains' place in the stepper
 (``Simulation.step(commands=...)``), so the scenario's safety stages filter
 them, and the adapter turns velocities into wheel speeds, as for a brain's
-own commands.
+own commands.  An agent left out of the actions (or given None) runs the
+scenario's protocol that step, as PettingZoo's ``parallel_api_test`` expects
+of an agent that has just joined; an action for a name that is not an agent
+now, or one that is not ``(2,)`` finite numbers, is refused (``ValueError``
+naming the agent).
 
 Rewards and termination.  Every agent gets the same reward each step: minus
 the team's objective error, as the run's objective module defines it
@@ -60,6 +64,7 @@ scripted, a rollout is the ``simulate`` run of the same seed
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -78,6 +83,21 @@ def _agent(uid: int) -> str:
 
 def _uid(agent: str) -> int:
     return int(agent.rsplit("_", 1)[1])
+
+
+def _action(value: Any, agent: str) -> np.ndarray:
+    """An agent's action as ``(2,)`` finite floats, or ``ValueError`` naming the agent."""
+    try:
+        act = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"actions[{agent!r}]: must be 2 numbers, got {type(value).__name__}"
+        ) from None
+    if act.shape != (2,):
+        raise ValueError(f"actions[{agent!r}]: must have shape (2,), got {act.shape}")
+    if not np.all(np.isfinite(act)):
+        raise ValueError(f"actions[{agent!r}]: must be finite, got {act.tolist()}")
+    return act
 
 
 class FormationEnv(ParallelEnv):
@@ -268,15 +288,41 @@ class FormationEnv(ParallelEnv):
 
     def step(self, actions: dict[str, Any]):
         """Apply one action per agent; observations, rewards, terminations,
-        truncations and infos of the agents that acted."""
+        truncations and infos of the agents that acted.
+
+        An agent of :attr:`agents` absent from ``actions`` (or given None)
+        runs the scenario's protocol this step, as a scripted agent does:
+        PettingZoo's own ``parallel_api_test`` gives no action to an agent
+        that appeared during the previous step (a robot that joined).
+
+        Raises
+        ------
+        TypeError
+            ``actions`` is not a dict.
+        ValueError
+            An action for a name not in :attr:`agents` (it left, or never
+            was), or an action that is not ``(2,)`` finite numbers; the
+            agent is named, and the run has not moved.
+        """
         sim = self._sim
+        if not isinstance(actions, Mapping):
+            raise TypeError(
+                f"actions: must be a dict {{agent: (2,) action}}, not {type(actions).__name__}"
+            )
+        live = set(self.agents)
+        for a in actions:
+            if a not in live:
+                raise ValueError(
+                    f"actions[{a!r}]: not an agent of this step (env.agents: the robots "
+                    "in the team now)"
+                )
         scripted = self._scripted()
         views = sim.views()
         cmd: dict[int, np.ndarray] = {}
         for a in self.agents:
-            if a in scripted:
+            if a in scripted or actions.get(a) is None:
                 continue
-            act = np.asarray(actions[a], dtype=float).reshape(2)
+            act = _action(actions[a], a)
             space = self.action_space(a)
             act = np.clip(act, space.low, space.high)
             if self._wheeled:

@@ -28,7 +28,7 @@ from swarmshaper.engine.comms import CommsParams
 from swarmshaper.engine.dynamics import DYNAMICS
 from swarmshaper.engine.events import Join, Leave, TeamEvent
 from swarmshaper.engine.faults import FAULTS
-from swarmshaper.engine.safety import SAFETY
+from swarmshaper.engine.safety import SAFETY, SafetyContext
 from swarmshaper.engine.sensors import SENSORS
 from swarmshaper.engine.sensors.neighbours import SensingParams
 from swarmshaper.engine.simulation import EngineParams
@@ -428,6 +428,26 @@ def _events(
     return tuple(out)
 
 
+def _check_stages(
+    safety: tuple[PluginSpec, ...], fields: list[str], m: ScenarioModel, dyn: PluginSpec, dt: float
+) -> None:
+    """Each safety stage's own load-time check (``SafetyStage.check_setup``), its field
+    named as the scenario spells it (``safety[k].range``, ``avoidance.solver``)."""
+    ctx = SafetyContext(
+        float(m.sensing.range),
+        dt,
+        None,
+        float(m.robots.radius),
+        wheel_base=getattr(dyn.options, "wheel_base", None),
+        max_wheel_speed=getattr(dyn.options, "max_wheel_speed", None),
+    )
+    for spec, f in zip(safety, fields, strict=True):
+        try:
+            SAFETY.get(spec.name).check_setup(spec.options, ctx)
+        except InputError as e:
+            raise InputError(f"{f}.{e.field}", e.problem) from None
+
+
 def _faults(m: ScenarioModel, t_max: float) -> tuple[PluginSpec, ...]:
     """The ``[[faults]]`` tables: each fault's options validated by its plug-in, then
     its load-time check (``Fault.check_setup``), the field named ``faults[k].<key>``."""
@@ -525,6 +545,7 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
     )
     objective = obj_cls.resolve(inp)
     safety, safety_fields = objective.safety(inp, safety, safety_fields)
+    _check_stages(safety, safety_fields, m, dyn, dt)
     n = n_robots if n_robots is not None else objective.size
     if n is None:
         raise InputError("robots.count", "required when there is no formation")
@@ -568,6 +589,7 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
     if not math.isfinite(m.sensing.range):
         raise InputError("sensing.range", "must be finite")
     objective = objective.check_team(inp, start, arena, safety, safety_fields)
+    proto_cls.check_team(popts, objective.extra_robots + n + n_joins)
     sensors = tuple(m.sensing.extra)
     sensors += tuple(k for k in objective.sensors(arena) if k not in sensors)
     headings: np.ndarray | str | None = None

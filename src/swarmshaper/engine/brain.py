@@ -157,6 +157,29 @@ class Brain(ABC):
         self.context = context
         self.options = options if options is not None else self.Options()
 
+    @classmethod
+    def check_team(cls, options: StrictModel, n_uids: int) -> None:
+        """Refuse, when the scenario loads, options that do not fit the team.
+
+        The default accepts all.  A protocol whose options name robots (a
+        seed robot) checks them here.
+
+        Parameters
+        ----------
+        options
+            The validated ``[protocol_options]``.
+        n_uids
+            How many uids the run gives out: its robots are ``0 .. n_uids - 1``
+            (an objective's extra roles first, then the scenario's robots,
+            then the joiners in order).
+
+        Raises
+        ------
+        InputError
+            Naming the option (``protocol_options.<key>``).
+        """
+        return None
+
     @property
     def uses_comms(self) -> bool:
         return self.payload is not None

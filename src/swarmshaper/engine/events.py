@@ -18,10 +18,11 @@ drawn with the run's seed from those that no later event names.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-__all__ = ["Join", "Leave", "TeamEvent"]
+__all__ = ["JOIN_TRIES", "Join", "Leave", "TeamEvent"]
 
 
 @dataclass(frozen=True)
@@ -45,32 +46,279 @@ class Join:
     def place(self, team: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """``(count, 2)`` positions near ``team`` ``(n, 2)``; see the module docstring.
 
-        Each robot tries up to 1000 random draws; one that finds no free spot
-        (a team packed tighter than ``gap``) takes the farthest-from-everyone
-        draw it saw.
+        Each robot tries up to :data:`JOIN_TRIES` random draws; one that finds
+        no free spot (a team packed tighter than ``gap``) takes the
+        farthest-from-everyone draw it saw.  Robot by robot, each try draws an
+        anchor ``rng.integers(m)`` among the ``m`` robots placed so far, an
+        angle ``rng.uniform(0, 2 pi)`` and a radius ``near sqrt(rng.uniform(
+        (gap / near)^2, 1))``, and keeps the first point at least ``gap`` from
+        every placed robot.
+
+        With NumPy's default bit generator (PCG64) the tries are drawn ahead
+        in blocks from the generator's raw words, checked against a KD-tree,
+        and the chosen try is then drawn for real: the points and the
+        generator's state afterwards are those of the one-try-at-a-time loop
+        (:func:`_place_one`, which other bit generators run), at a small part
+        of its cost (3,000 robots joining a packed team: 57 s before, about a
+        second now; docs/PERFORMANCE.md).
         """
         if self.positions is not None:
             return self.positions
-        placed = np.asarray(team, dtype=float).reshape(-1, 2)
-        if placed.shape[0] == 0:
+        team = np.asarray(team, dtype=float).reshape(-1, 2)
+        n0 = team.shape[0]
+        if n0 == 0:
             raise ValueError("no robot left to join near")
-        out = []
-        for _ in range(self.count):
-            best, best_d = None, -1.0
-            for _try in range(1000):
-                anchor = placed[rng.integers(placed.shape[0])]
-                ang = rng.uniform(0.0, 2.0 * np.pi)
-                rad = self.near * np.sqrt(rng.uniform((self.gap / self.near) ** 2, 1.0))
-                p = anchor + rad * np.array([np.cos(ang), np.sin(ang)])
-                d = float(np.sqrt(((placed - p) ** 2).sum(axis=1)).min())
-                if d > best_d:
-                    best, best_d = p, d
-                if d >= self.gap:
-                    break
-            assert best is not None
-            out.append(best)
-            placed = np.vstack([placed, best])
-        return np.array(out)
+        buf = np.empty((n0 + self.count, 2))
+        buf[:n0] = team
+        fast = isinstance(rng.bit_generator, np.random.PCG64) and self.gap > 0
+        index = _Nearest(buf, n0) if fast else None
+        scale = float(np.abs(team).max())
+        guess = 8
+        for j in range(self.count):
+            m = n0 + j
+            p = None
+            if fast and m >= 2:
+                assert index is not None
+                p, used = _place_ahead(rng, buf, m, self.near, self.gap, index, scale, guess)
+                if p is None:  # the generator did not draw as modelled: the plain loop, always
+                    fast = False
+                else:
+                    guess = int(min(JOIN_TRIES, max(8, 2 * used)))
+            if p is None:
+                p = _place_one(rng, buf[:m], self.near, self.gap)
+            buf[m] = p
+            scale = max(scale, float(np.abs(p).max()))
+            if index is not None:
+                index.grow(m + 1)
+        return buf[n0:].copy()
+
+
+#: random draws a robot placed by ``join = { count, near }`` tries
+JOIN_TRIES = 1000
+_LOW32 = np.uint64(0xFFFFFFFF)
+#: the newest placed robots checked by brute force before the KD-tree is rebuilt
+_RECENT = 512
+
+
+def _draw(
+    rng: np.random.Generator, placed: np.ndarray, near: float, g2: float
+) -> tuple[int, float, float, np.ndarray]:
+    """One try of :meth:`Join.place`: the anchor row, the angle, the radial uniform, the point."""
+    i = int(rng.integers(placed.shape[0]))
+    ang = rng.uniform(0.0, 2.0 * np.pi)
+    u = rng.uniform(g2, 1.0)
+    rad = near * np.sqrt(u)
+    return i, ang, u, placed[i] + rad * np.array([np.cos(ang), np.sin(ang)])
+
+
+def _gap_to(placed: np.ndarray, p: np.ndarray) -> float:
+    """Distance from ``p`` to the nearest of ``placed``, computed the way the loop does."""
+    return float(np.sqrt(((placed - p) ** 2).sum(axis=1)).min())
+
+
+def _place_one(rng: np.random.Generator, placed: np.ndarray, near: float, gap: float) -> np.ndarray:
+    """One robot's point, one try at a time (the reference :func:`_place_ahead` keeps to)."""
+    g2 = (gap / near) ** 2
+    best, best_d = None, -1.0
+    for _ in range(JOIN_TRIES):
+        p = _draw(rng, placed, near, g2)[3]
+        d = _gap_to(placed, p)
+        if d > best_d:
+            best, best_d = p, d
+        if d >= gap:
+            break
+    assert best is not None
+    return best
+
+
+class _Nearest:
+    """Distance to the nearest placed robot: a KD-tree over all but the newest few,
+    which are checked by brute force (rebuilt every :data:`_RECENT` robots)."""
+
+    def __init__(self, buf: np.ndarray, n: int) -> None:
+        self.buf = buf
+        self._build(n)
+
+    def _build(self, n: int) -> None:
+        from scipy.spatial import cKDTree
+
+        self.tree = cKDTree(self.buf[:n], balanced_tree=False, compact_nodes=False)
+        self.n_tree = self.n = n
+
+    def grow(self, n: int) -> None:
+        """The first ``n`` rows of the buffer are placed now."""
+        self.n = n
+        if n - self.n_tree >= _RECENT:
+            self._build(n)
+
+    def query(self, p: np.ndarray) -> np.ndarray:
+        """``(k,)`` distances from the points ``p`` ``(k, 2)`` to the nearest placed robot."""
+        d = np.asarray(self.tree.query(p)[0], dtype=float)
+        if self.n > self.n_tree:
+            r = self.buf[self.n_tree : self.n]
+            near = ((p[:, None, :] - r[None, :, :]) ** 2).sum(axis=2).min(axis=1)
+            d = np.minimum(d, np.sqrt(near))
+        return d
+
+
+@dataclass(frozen=True)
+class _Tries:
+    """``k`` tries' draws computed ahead from a PCG64 state (:func:`_pcg64_tries`).
+
+    ``idx``, ``ang``, ``u``: ``(k,)`` the anchor rows, angles and radial
+    uniforms; ``words``, ``has``, ``cached``: ``(k + 1,)`` the 64-bit words
+    drawn before each try (and after the last) and the generator's cached
+    32-bit half then (flag and value); ``valid``: the tries before the first
+    whose anchor Lemire's method would draw again (those are drawn for real).
+    """
+
+    idx: np.ndarray
+    ang: np.ndarray
+    u: np.ndarray
+    words: np.ndarray
+    has: np.ndarray
+    cached: np.ndarray
+    valid: int
+
+
+def _pcg64_tries(bg: np.random.PCG64, state: dict, k: int, m: int, g2: float) -> _Tries:
+    """The draws of ``k`` tries of :func:`_draw` from ``state``, from the raw words.
+
+    A try is ``integers(m)`` then two ``uniform`` calls.  PCG64 makes a
+    double of one 64-bit word (``(w >> 11) * 2^-53``) and a 32-bit draw of
+    the low half of a fresh word, keeping the high half for the next 32-bit
+    draw; ``integers(m)`` (``m < 2^32``) is Lemire's method on one 32-bit
+    draw unless its low product falls below ``(2^32 - m) mod m``.
+    ``uniform(a, b)`` is ``a + (b - a) d``.  Leaves ``bg`` past the words.
+    """
+    has0, cached0 = int(state["has_uint32"]), int(state["uinteger"])
+    t = np.arange(k)
+    fresh = (t + has0) % 2 == 0  # the anchor's draw takes a fresh word, else the cached half
+    words = np.zeros(k + 1, dtype=np.int64)
+    np.cumsum(2 + fresh, out=words[1:])
+    bg.state = state
+    raw = bg.random_raw(int(words[-1]))
+    first = raw[words[:-1]]  # a fresh try's anchor word
+    hi = first >> np.uint64(32)
+    # the cached half before each try: set by the last fresh word, else the state's
+    held = np.concatenate([[np.uint64(cached0)], hi])
+    src = np.maximum.accumulate(np.where(np.concatenate([[True], fresh]), np.arange(k + 1), 0))
+    cached = held[src]
+    has = np.concatenate([[bool(has0)], fresh])
+    u32 = np.where(fresh, first & _LOW32, cached[:-1])
+    prod = u32 * np.uint64(m)
+    again = (prod & _LOW32) < np.uint64((2**32 - m) % m)
+    valid = int(np.argmax(again)) if again.any() else k
+    at = words[:-1] + fresh
+    unit = 1.0 / 9007199254740992.0
+    d1 = (raw[at] >> np.uint64(11)).astype(np.float64) * unit
+    d2 = (raw[at + 1] >> np.uint64(11)).astype(np.float64) * unit
+    return _Tries(
+        idx=(prod >> np.uint64(32)).astype(np.intp),
+        ang=0.0 + (2.0 * np.pi - 0.0) * d1,
+        u=g2 + (1.0 - g2) * d2,
+        words=words,
+        has=has,
+        cached=cached,
+        valid=valid,
+    )
+
+
+def _seek(bg: np.random.PCG64, state: dict, words: int, has: bool, cached: int) -> None:
+    """Put ``bg`` where it is ``words`` 64-bit draws after ``state``, with that cached half."""
+    bg.state = state
+    bg.advance(int(words))
+    s = bg.state
+    s["has_uint32"], s["uinteger"] = int(has), int(cached)
+    bg.state = s
+
+
+def _place_ahead(
+    rng: np.random.Generator,
+    buf: np.ndarray,
+    m: int,
+    near: float,
+    gap: float,
+    index: _Nearest,
+    scale: float,
+    block: int,
+) -> tuple[np.ndarray | None, int]:
+    """:func:`_place_one` for the robot after the ``m`` placed ones, tries drawn ahead.
+
+    Blocks of tries (``block`` first, then doubling) are computed by
+    :func:`_pcg64_tries` and screened with the KD-tree; the try chosen (and
+    any whose distance is within round-off of ``gap`` or of the best) is
+    then drawn for real from its state and checked against the block.
+    Returns the point and the tries used, or ``(None, 0)`` with the generator
+    restored when a real draw differs from the block (then the caller runs
+    :func:`_place_one`).
+    """
+    bg = rng.bit_generator
+    placed = buf[:m]
+    g2 = (gap / near) ** 2
+    tol = 1e-9 * (near + scale)  # far above the round-off of a point's distance
+    st0 = bg.state
+    st = st0
+    done = 0
+    #: the tries so far: (first try, distances, block state, block) or (..., None, point)
+    seen: list[tuple[int, np.ndarray, Any, Any]] = []
+
+    def real(state: dict, tr: _Tries, t: int) -> np.ndarray | None:
+        _seek(bg, state, tr.words[t], tr.has[t], tr.cached[t])
+        i, ang, u, p = _draw(rng, placed, near, g2)
+        if i != tr.idx[t] or abs(ang - tr.ang[t]) > 1e-12 or abs(u - tr.u[t]) > 1e-12:
+            return None
+        return p
+
+    while done < JOIN_TRIES:
+        k = min(block, JOIN_TRIES - done)
+        tr = _pcg64_tries(bg, st, k, m, g2)
+        v = tr.valid
+        if v:
+            ang = tr.ang[:v]
+            rad = near * np.sqrt(tr.u[:v])
+            pts = placed[tr.idx[:v]] + rad[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+            d = index.query(pts)
+            for t in np.flatnonzero(d >= gap - tol).tolist():
+                p = real(st, tr, t)
+                if p is None:
+                    bg.state = st0
+                    return None, 0
+                if d[t] >= gap + tol:
+                    return p, done + t + 1  # the generator is where the loop leaves it
+                d[t] = _gap_to(placed, p)  # within round-off of gap: decide exactly
+                if d[t] >= gap:
+                    return p, done + t + 1
+            seen.append((done, d, st, tr))
+        if v < k:  # Lemire's method draws this anchor again: this try for real
+            _seek(bg, st, tr.words[v], tr.has[v], tr.cached[v])
+            p = _draw(rng, placed, near, g2)[3]
+            dv = _gap_to(placed, p)
+            if dv >= gap:
+                return p, done + v + 1
+            seen.append((done + v, np.array([dv]), None, p))
+            done += v + 1
+            st = bg.state
+        else:
+            _seek(bg, st, tr.words[k], tr.has[k], tr.cached[k])
+            st = bg.state
+            done += k
+        block = min(2 * block, JOIN_TRIES)
+    # no free spot: the first of the farthest tries, decided exactly
+    end = st
+    top = max(float(d.max()) for _, d, _, _ in seen)
+    best, best_d = None, -1.0
+    for _, d, state, tr in seen:
+        for t in np.flatnonzero(d >= top - 2.0 * tol).tolist():
+            p = tr if state is None else real(state, tr, t)
+            if p is None:
+                bg.state = st0
+                return None, 0
+            dt = _gap_to(placed, p)
+            if dt > best_d:
+                best, best_d = p, dt
+    bg.state = end
+    return best, JOIN_TRIES
 
 
 @dataclass(frozen=True)

@@ -91,15 +91,38 @@ class World:
         """The uid the next joining robot gets."""
         return self._next_uid
 
-    def rows_of(self, uids: np.ndarray) -> np.ndarray:
-        """Rows of the given alive uids; ``KeyError`` names the first unknown one."""
-        uids = np.asarray(uids, dtype=np.int64).reshape(-1)
+    def rows_of(self, uids: np.ndarray, name: str = "uids") -> np.ndarray:
+        """Rows of the given alive uids.
+
+        Parameters
+        ----------
+        uids
+            Robot ids (integers).
+        name
+            The argument to blame in an error.
+
+        Raises
+        ------
+        ValueError
+            Naming ``name`` and the first uid that is not alive (one that left
+            the team, or one never given).
+        """
+        uids = np.asarray(uids).reshape(-1)
+        if uids.size and not np.issubdtype(uids.dtype, np.integer):
+            raise ValueError(f"{name}: robot ids must be integers, got {uids.dtype} values")
+        uids = uids.astype(np.int64)
         pos = np.searchsorted(self.uid, uids)
         ok = (pos < self.n) & (self.uid[np.minimum(pos, max(self.n - 1, 0))] == uids)
         if self.n == 0:
             ok = np.zeros(uids.shape, bool)
         if not ok.all():
-            raise KeyError(int(uids[~ok][0]))
+            u = int(uids[~ok][0])
+            why = (
+                "has left the team"
+                if 0 <= u < self._next_uid
+                else f"was never in the team (uids 0..{self._next_uid - 1} so far)"
+            )
+            raise ValueError(f"{name}: robot {u} {why}")
         return pos
 
     def alive(self, uids: np.ndarray) -> np.ndarray:
@@ -160,9 +183,15 @@ class World:
         self.version += 1
         return new
 
-    def remove(self, uids: np.ndarray) -> np.ndarray:
-        """Drop robots by uid; returns the rows they had (before removal)."""
-        rows = self.rows_of(uids)
+    def remove(self, uids: np.ndarray, name: str = "uids") -> np.ndarray:
+        """Drop robots by uid; returns the rows they had (before removal).
+
+        Raises
+        ------
+        ValueError
+            For a uid that is not alive (see :meth:`rows_of`).
+        """
+        rows = self.rows_of(uids, name)
         keep = np.ones(self.n, bool)
         keep[rows] = False
         self.state = self.state[keep]

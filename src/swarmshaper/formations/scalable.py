@@ -470,6 +470,8 @@ def _derive_triangles(
     side) exactly when its area is half a cell, ``|e1 x e2| = 1`` in lattice
     coordinates.  (The tests check this against the geometric test.)
     """
+    if len(up_coords) == 0:  # no displacement within R: no triangle
+        return []
     off = 2 * int(np.abs(up_coords).max())  # |c1 + c2| <= off per coordinate
     span = 2 * off + 1
 
@@ -611,7 +613,8 @@ class ScalableFormation:
         ------
         InputError
             On bad generators or R, or when no triangle of the lattice fits
-            within R.
+            within R (field ``"a"`` or ``"b"`` when that generator is longer
+            than R, else ``"R"``).
         """
         if compactness not in COMPACTNESS:
             raise InputError("compactness", f"must be one of {', '.join(COMPACTNESS)}")
@@ -621,9 +624,13 @@ class ScalableFormation:
         keys = _derive_triangles(basis, up_coords, compactness)
         if not keys:
             shortest = math.hypot(*basis[0])
+            # a generator longer than R is the likely mistake: name it
+            given = [(k, math.hypot(*np.asarray(v, dtype=float))) for k, v in (("a", a), ("b", b))]
+            long = [(k, n) for k, n in given if n > R * (1.0 + _RANGE_SLACK)]
+            field, what = (long[0][0], f"is {fmt(long[0][1])} m long: ") if long else ("R", "")
             raise InputError(
-                "R",
-                f"no triangle of the lattice fits within R = {fmt(R)} m (shortest "
+                field,
+                f"{what}no triangle of the lattice fits within R = {fmt(R)} m (shortest "
                 f"displacement {fmt(shortest)} m, {len(ups)} displacements in range)",
             )
         keys.sort(key=lambda k: (round(_perimeter(k, basis), 9), k))

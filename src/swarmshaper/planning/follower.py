@@ -29,16 +29,34 @@ from swarmshaper.planning.wheel_law import wheel_law
 __all__ = ["FollowMemory", "GoalMeasure", "PathFollower", "PolylinePath", "sample_polyline"]
 
 
-def sample_polyline(waypoints: np.ndarray, spacing: float) -> np.ndarray:
+def sample_polyline(
+    waypoints: np.ndarray, spacing: float, max_samples: int | None = None
+) -> np.ndarray:
     """``(k, 2)`` the polyline through ``waypoints`` ``(w, 2)``, sampled every
-    ``spacing`` metres or less (each segment's end included)."""
-    waypoints = np.asarray(waypoints, dtype=float)
-    out = [waypoints[:1]]
-    for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
-        k = max(1, int(np.ceil(np.hypot(*(b - a)) / spacing)))
-        t = np.arange(1, k + 1)[:, None] / k
-        out.append(a + t * (b - a))
-    return np.vstack(out)
+    ``spacing`` metres or less (each segment's end included).
+
+    A path longer than ``max_samples`` (default
+    :data:`~swarmshaper.limits.MAX_PATH_SAMPLES`) times ``spacing`` is sampled
+    evenly more coarsely, every ``length / max_samples`` metres or less, as
+    the planner does: its vertices stay, and the polyline holds at most
+    ``max_samples`` points plus one per segment (a long path of alternating
+    waypoints sampled every 0.05 m once needed terabytes).
+    """
+    from swarmshaper.limits import MAX_PATH_SAMPLES
+
+    cap = MAX_PATH_SAMPLES if max_samples is None else int(max_samples)
+    waypoints = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+    a, b = waypoints[:-1], waypoints[1:]
+    seg = np.hypot(*(b - a).T)
+    length = float(seg.sum())
+    if length > cap * spacing:
+        spacing = length / cap
+    k = np.maximum(1, np.ceil(seg / spacing)).astype(np.int64)
+    which = np.repeat(np.arange(k.size), k)  # the segment of each sample
+    first = np.cumsum(k) - k
+    i = np.arange(which.size, dtype=np.int64) - first[which] + 1  # 1..k within it
+    t = (i / k[which])[:, None]
+    return np.vstack([waypoints[:1], a[which] + t * (b - a)[which]])
 
 
 class PolylinePath:

@@ -255,6 +255,17 @@ class SeededProtocol(Brain):
         if self.R - float(o.margin) <= float(np.hypot(*self.G.T).min()):
             raise InputError("protocol_options.margin", "leaves no lattice neighbour in range")
 
+    @classmethod
+    def check_team(cls, options: SeededOptions, n_uids: int) -> None:
+        """``seed_robot`` must be a robot of the run (a joiner's uid is one: it is
+        settled from its arrival)."""
+        if options.seed_robot >= n_uids:
+            raise InputError(
+                "protocol_options.seed_robot",
+                f"robot {options.seed_robot} is not in the team (its uids are 0..{n_uids - 1}, "
+                "joiners included)",
+            )
+
     # -- memory ---------------------------------------------------------------------
     def init_memory(self, view: LocalView) -> SeededMemory:
         return SeededMemory(settled=view.own_id == self.options.seed_robot)

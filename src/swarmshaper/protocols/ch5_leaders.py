@@ -45,7 +45,9 @@ __all__ = ["LeaderMotion", "LeaderMemory", "PathLeader", "leader_polyline"]
 def leader_polyline(waypoints: np.ndarray, spacing: float) -> np.ndarray:
     """``(k, 2)`` the polyline through ``waypoints`` ``(w, 2)``, vertices at most
     ``spacing`` metres apart, repeated waypoints dropped (no zero-length segment
-    for pure pursuit)."""
+    for pure pursuit).  A path longer than
+    :data:`~swarmshaper.limits.MAX_PATH_SAMPLES` times ``spacing`` (50 km at
+    0.05 m) is sampled evenly more coarsely (:func:`sample_polyline`)."""
     wp = np.asarray(waypoints, dtype=float)
     keep = np.concatenate([[True], np.hypot(*np.diff(wp, axis=0).T) > 0])
     return sample_polyline(wp[keep], spacing)

@@ -75,6 +75,27 @@ class SafetyStage:
         self.context = context
         self.options = options if options is not None else self.Options()
 
+    @classmethod
+    def check_setup(cls, options: StrictModel, context: SafetyContext) -> None:
+        """Refuse, when the scenario loads, a set-up this stage could not run.
+
+        The scenario loader calls it for every stage with the run's context
+        (``objective`` None), so that a problem is one line naming the field,
+        not a failure once the run is under way.  The default accepts all.
+
+        Parameters
+        ----------
+        options
+            The stage's validated options.
+        context
+            The run's sensing range, step, body radius and wheels.
+
+        Raises
+        ------
+        InputError
+            Naming the option, relative to the stage's table (``"range"``).
+        """
+
     def apply(
         self, batch: ViewBatch, command: np.ndarray, rng: np.random.Generator
     ) -> tuple[np.ndarray, np.ndarray]:

@@ -113,7 +113,12 @@ vectorised over robots with each robot's rows padded to the largest count in
 the step; ``"daqp-direct"`` calls DAQP's own ``daqp.solve``; ``"daqp"``,
 ``"quadprog"``, ``"osqp"`` and ``"clarabel"`` go through
 ``qpsolvers.solve_qp``.  All give the same ``u`` within their tolerances
-(tests/test_barrier.py); docs/PERFORMANCE.md compares their costs.
+(tests/test_barrier.py); docs/PERFORMANCE.md compares their costs.  Only
+``exact-2d`` and the DAQP ones come with swarmshaper: a scenario naming
+another that is not installed is refused when it loads, with the command
+that installs it (:meth:`BarrierCertificates.check_setup`), as are point
+robots without an explicit ``range`` and ``projection`` and robots without
+wheels.
 """
 
 from __future__ import annotations
@@ -131,8 +136,10 @@ __all__ = [
     "BarrierCertificates",
     "BarrierOptions",
     "nominal_u",
+    "SOLVER_PACKAGES",
     "qp_solver",
     "solve_exact_2d",
+    "solver_problem",
     "u_to_wheels",
 ]
 
@@ -257,6 +264,44 @@ def solve_exact_2d(
     return u, ok
 
 
+#: the package each optional solver needs, and the command that installs it
+SOLVER_PACKAGES = {
+    "daqp-direct": ("daqp", "pip install daqp"),
+    "daqp": ("daqp", "pip install daqp"),
+    "quadprog": ("quadprog", "pip install quadprog"),
+    "osqp": ("osqp", "pip install osqp"),
+    "clarabel": ("clarabel", "pip install clarabel"),
+}
+
+
+def solver_problem(solver: str) -> str | None:
+    """Why ``solver`` cannot run here (not installed, with the install command), or None.
+
+    ``"exact-2d"`` needs nothing; ``"daqp-direct"`` needs the ``daqp``
+    package; the others go through qpsolvers, which must list them in
+    ``qpsolvers.available_solvers``.
+    """
+    if solver == "exact-2d":
+        return None
+    package, install = SOLVER_PACKAGES[solver]
+    if solver == "daqp-direct":
+        import importlib.util
+
+        found = importlib.util.find_spec(package) is not None
+    else:
+        try:
+            import qpsolvers
+        except ImportError:
+            return f"'{solver}' needs qpsolvers, which is not installed: pip install qpsolvers"
+        found = solver in qpsolvers.available_solvers
+    if found:
+        return None
+    return (
+        f"'{solver}' is not installed (the {package} package): {install}, "
+        'or use solver = "exact-2d" (no dependency)'
+    )
+
+
 def qp_solver(solver: str) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray | None]:
     """A solver of (4) for one robot, ``(A, b, u_nom) -> u`` (None: no solution found).
 
@@ -308,6 +353,32 @@ class BarrierCertificates(SafetyStage):
     name = "barrier-certificates"
     Options = BarrierOptions
     acts_on = "wheels"
+
+    @classmethod
+    def check_setup(cls, options: BarrierOptions, context) -> None:
+        """Refuse at load what the stage cannot run: robots without wheels (the
+        stage filters wheel speeds, it would never act), point robots
+        (``robots.radius = 0``) without an explicit ``range`` or
+        ``projection`` (both default to a fraction of the body radius), and a
+        solver that is not installed (with the command that installs it)."""
+        from swarmshaper.errors import InputError
+
+        if context.wheel_base is None:
+            raise InputError(
+                "stage",
+                "'barrier-certificates' filters wheel speeds: it needs two-wheeled robots "
+                '(dynamics.model = "two-wheeled")',
+            )
+        if float(context.radius) <= 0.0:
+            for key, default in (("range", "four body radii"), ("projection", "half a radius")):
+                if getattr(options, key) is None:
+                    raise InputError(
+                        key,
+                        f"required on point robots (robots.radius = 0): its default is {default}",
+                    )
+        problem = solver_problem(options.solver)
+        if problem is not None:
+            raise InputError("solver", problem)
 
     def __init__(self, context, options=None) -> None:
         super().__init__(context, options)
