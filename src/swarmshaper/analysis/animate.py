@@ -21,7 +21,6 @@ matplotlib, imageio-ffmpeg, scipy and tqdm are imported inside the functions.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import tempfile
@@ -32,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from swarmshaper.analysis.colours import LEADER_RED
-from swarmshaper.engine.recorder import SCHEMA_VERSION, Recording
+from swarmshaper.engine.recorder import Recording
 from swarmshaper.errors import InputError
 
 __all__ = [
@@ -41,6 +40,7 @@ __all__ = [
     "SERIES_PREFERENCE",
     "animate",
     "check_options",
+    "check_recording",
     "default_speed",
     "load_recording",
     "sensing_range_of",
@@ -138,77 +138,29 @@ class AnimationInfo:
 
 # -- input ----------------------------------------------------------------------------------------
 def load_recording(path: str | Path) -> Recording:
-    """Read a recording, turning every way a file can be wrong into :class:`InputError`.
-
-    Beyond :meth:`Recording.load` (which refuses newer schemas), this refuses
-    schema versions below 1, truncated or damaged archives, and recordings
-    without a sample.
+    """Read a recording that can be shown: :meth:`Recording.load` (which turns
+    every way a file can be wrong into :class:`InputError`), with at least one
+    sample.
 
     Raises
     ------
     InputError
         Field ``"recording"``, the file named.
     """
-    path = Path(path)
-    file = str(path)
-    if not path.exists():
-        raise InputError("recording", "no such file", file)
-    if path.is_dir():
-        raise InputError("recording", "is a directory, not a recording (.npz)", file)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            names = set(z.files) if hasattr(z, "files") else set()
-            meta = json.loads(str(z["meta"])) if "meta" in names else None
-    except Exception as e:  # noqa: BLE001 - any parse failure of a foreign or damaged file
-        raise InputError(
-            "recording", f"not a swarmshaper recording ({type(e).__name__}: {e})", file
-        ) from None
-    if meta is None:
-        raise InputError("recording", "not a swarmshaper recording (no 'meta' array)", file)
-    if not isinstance(meta, dict):
-        raise InputError("recording", "not a swarmshaper recording (meta is not a table)", file)
-    version = meta.get("schema", 1)
-    if isinstance(version, int) and not isinstance(version, bool) and version < 1:
-        raise InputError(
-            "recording",
-            f"schema version {version!r} is not one this swarmshaper reads (1-{SCHEMA_VERSION})",
-            file,
-        )
-    try:
-        rec = Recording.load(path)
-    except InputError:
-        raise
-    except Exception as e:  # noqa: BLE001 - a damaged member (zlib, zip) surfaces here
-        raise InputError(
-            "recording", f"damaged recording ({type(e).__name__}: {e})", file
-        ) from None
-    problem = _inconsistent(rec)
-    if problem:
-        raise InputError("recording", problem, file)
+    rec = Recording.load(path)
+    if rec.n_samples == 0:
+        raise InputError("recording", "has no trajectory samples", str(path))
     return rec
 
 
-def _inconsistent(rec: Recording) -> str | None:
-    """Why the recording's arrays do not fit together, or None."""
-    k = rec.n_samples
-    if k == 0:
-        return "has no trajectory samples"
-    off = np.asarray(rec.sample_offsets)
-    s = rec.sample_uid.shape[0]
-    if off.shape != (k + 1,) or off[0] != 0 or off[-1] != s or (np.diff(off) < 0).any():
-        return "sample offsets do not match the samples"
-    if rec.sample_pos.shape != (s, 2) or rec.sample_claim.shape != (s,):
-        return "sample arrays have different lengths"
-    if s and (rec.sample_uid.min() < 0 or rec.sample_uid.max() >= rec.n_uids):
-        return "sample uids outside the recorded team"
-    if rec.uid_radius.shape != (rec.n_uids,):
-        return "uid radii do not match the team"
-    if rec.sample_heading.size and rec.sample_heading.shape != (s,):
-        return "headings do not match the samples"
-    times = np.asarray(rec.times, dtype=float)
-    if not np.isfinite(times).all() or (np.diff(times) < 0).any():
-        return "sample times are not finite and increasing"
-    return None
+def check_recording(rec: Recording) -> None:
+    """Refuse a recording in memory that :meth:`Recording.load` would refuse as a
+    file (:meth:`Recording.problem`), or that has no sample (field ``"recording"``)."""
+    problem = rec.problem() if isinstance(rec, Recording) else "is not a Recording"
+    if problem is None and rec.n_samples == 0:
+        problem = "has no trajectory samples"
+    if problem:
+        raise InputError("recording", problem)
 
 
 def default_speed(duration: float) -> float:
@@ -642,7 +594,12 @@ class _Scene:
             finite = sv[np.isfinite(sv)]
             if finite.size and finite.min() > 0 and finite.max() / finite.min() > 100:
                 ins.set_yscale("log")
-            ins.set_xlim(min(st[0], self.times[0]), max(st[-1], self.times[-1]))
+            x0, x1 = min(st[0], self.times[0]), max(st[-1], self.times[-1])
+            if not x1 > x0:  # a run that ended at once: one instant, not a singular axis
+                x0, x1 = x0 - 0.5 * rec.dt, x1 + 0.5 * rec.dt
+                if not x1 > x0:  # a step too small to widen the axis at that time
+                    x0, x1 = x0 - 0.5, x1 + 0.5
+            ins.set_xlim(x0, x1)
             self.cursor = ins.axvline(self.times[0], color="tab:red", lw=1.0, animated=True)
             (self.cursor_dot,) = ins.plot([], [], "o", color="tab:red", ms=3, animated=True)
         handles = []
@@ -981,6 +938,7 @@ def animate(
         rec = recording
         if out is None:
             raise InputError("--out", "needed when animating a recording in memory")
+        check_recording(rec)
     else:
         if out is None:
             out = Path(recording).with_suffix(".gif")

@@ -362,12 +362,13 @@ def replay(
         Bad recording (field ``"recording"``), output path (``"--out"``) or
         range (``"--range"``); raised before anything is written.
     """
-    from swarmshaper.analysis.animate import load_recording
+    from swarmshaper.analysis.animate import check_recording, load_recording
 
     if isinstance(recording, Recording):
         rec = recording
         if out is None:
             raise InputError("--out", "needed when replaying a recording in memory")
+        check_recording(rec)
     else:
         if out is None:
             out = Path(recording).with_suffix(".html")

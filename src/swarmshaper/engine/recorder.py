@@ -14,6 +14,8 @@ read and converted; a newer schema is refused with a clear error.
 from __future__ import annotations
 
 import json
+import math
+import numbers
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,8 +23,9 @@ from typing import Any
 import numpy as np
 
 from swarmshaper.errors import InputError
+from swarmshaper.limits import SizeLimit
 
-__all__ = ["Recording", "Recorder", "EVENT_KINDS", "SCHEMA_VERSION"]
+__all__ = ["Recording", "Recorder", "EVENT_KINDS", "MAX_RECORDING_BYTES", "SCHEMA_VERSION"]
 
 #: the schema this module writes
 SCHEMA_VERSION = 2
@@ -38,6 +41,44 @@ EVENT_KINDS = (
     "join",
     "leave",
 )
+
+#: bytes of a recording's arrays once decompressed (from the archive's directory, before
+#: anything is decompressed): a 1000-robot, 60 s run sampled every 5 steps takes ~70 MB
+MAX_RECORDING_BYTES = SizeLimit("SWARMSHAPER_MAX_RECORDING_BYTES", 4 * 2**30, "bytes")
+
+#: arrays of whole numbers (the others hold any real numbers)
+_WHOLE = frozenset({"sample_offsets", "sample_uid", "sample_claim", "uid_role", "events"})
+
+#: the arrays a schema 1 file must have
+_V1_ARRAYS = ("times", "positions", "points", "events", "formation")
+
+
+def _real(x: object) -> bool:
+    """Whether ``x`` is a real number (an int or a float, numpy's too; not a bool)."""
+    return isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_)
+
+
+def _positive(x: object) -> bool:
+    """Whether ``x`` is a finite positive real number (not a bool)."""
+    try:
+        return _real(x) and math.isfinite(x) and x > 0
+    except OverflowError:  # an int too large for a float
+        return False
+
+
+def _v1_problem(z: dict[str, np.ndarray]) -> str | None:
+    """Why a schema 1 file's arrays cannot be converted, or None."""
+    pos, pts, times = z["positions"], z["points"], z["times"]
+    if pos.ndim != 3 or pos.shape[2] != 2 or (pos.size and pos.dtype.kind not in "biuf"):
+        return f"'positions' must be numbers of shape (K, n, 2), not {pos.dtype} {pos.shape}"
+    if pts.shape != pos.shape[:2] or (pts.size and pts.dtype.kind not in "iu"):
+        return (
+            f"'points' must be whole numbers of shape {pos.shape[:2]}, not {pts.dtype} {pts.shape}"
+        )
+    if times.shape != pos.shape[:1]:
+        return f"'times' has shape {times.shape}, not ({pos.shape[0]},)"
+    return None
+
 
 _V1_SERIES = (
     "step_times",
@@ -180,34 +221,183 @@ class Recording:
     def load(cls, path: str | Path) -> Recording:
         """Read a recording written by :meth:`save` (schema 1 or 2).
 
+        Every way a file can be wrong is one :class:`InputError` (field
+        ``"recording"``, the file named): missing, a directory, not an ``.npz``
+        archive, truncated or damaged, members larger in all than
+        :data:`MAX_RECORDING_BYTES`, no ``meta`` or a ``meta`` that is not a
+        JSON table, a schema version that is not a whole number from 1 to
+        :data:`SCHEMA_VERSION`, a ``dt`` that is not a positive number, a
+        missing array, and arrays of the wrong type or shape, or that do not
+        fit together (:meth:`problem`).
+
         Raises
         ------
         InputError
-            Not a recording, or a schema newer than this version reads.
+            As above; a newer schema asks to upgrade swarmshaper.
         """
         path = Path(path)
+        file = str(path)
+
+        def bad(problem: str) -> InputError:
+            return InputError("recording", problem, file)
+
         try:
+            if path.is_dir():
+                raise bad("is a directory, not a recording (.npz)")
+            with open(path, "rb") as f:
+                head = f.read(4)
+        except FileNotFoundError:
+            raise bad("no such file") from None
+        except (OSError, ValueError) as e:  # ValueError: a NUL character in the path
+            raise bad(f"cannot read it: {getattr(e, 'strerror', None) or e}") from None
+        if head not in (b"PK\x03\x04", b"PK\x05\x06"):
+            raise bad("not a swarmshaper recording (not an .npz archive)")
+        try:
+            import zipfile
+
+            with zipfile.ZipFile(path) as zf:
+                total = sum(i.file_size for i in zf.infolist())
+            MAX_RECORDING_BYTES.check(
+                total, "recording", f"its arrays would take {total} bytes, too many"
+            )
             with np.load(path, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}
-            meta = json.loads(str(data.pop("meta")))
-        except (OSError, ValueError, KeyError, EOFError) as e:
-            raise InputError("recording", f"not a swarmshaper recording ({e})", str(path)) from None
-        version = meta.pop("schema", 1)
-        if not isinstance(version, int) or version > SCHEMA_VERSION:
-            raise InputError(
-                "recording",
-                f"schema version {version!r} is newer than this swarmshaper reads "
-                f"({SCHEMA_VERSION}); upgrade swarmshaper",
-                str(path),
-            )
-        dt = float(meta.pop("dt"))
+        except InputError as e:  # the size limit (or its environment variable)
+            raise (e if e.file else e.in_file(file)) from None
+        except MemoryError:
+            raise bad("too large to read") from None
+        except Exception as e:  # noqa: BLE001 - zip, zlib, npy: any damage is the file's
+            raise bad(f"not a swarmshaper recording ({type(e).__name__}: {e})") from None
+        raw = data.pop("meta", None)
+        if raw is None:
+            raise bad("not a swarmshaper recording (no 'meta' array)")
+        if raw.shape != () or raw.dtype.kind != "U":
+            raise bad("not a swarmshaper recording (meta is not a JSON text)")
         try:
-            if version == 1:
-                return cls._from_v1(dt, meta, data)
+            meta = json.loads(str(raw))
+        except (ValueError, RecursionError):
+            raise bad("not a swarmshaper recording (meta is not JSON)") from None
+        if not isinstance(meta, dict):
+            raise bad("not a swarmshaper recording (meta is not a table)")
+        version = meta.pop("schema", 1)
+        whole = isinstance(version, int) and not isinstance(version, bool)
+        if whole and version > SCHEMA_VERSION:
+            raise bad(
+                f"schema version {version!r} is newer than this swarmshaper reads "
+                f"({SCHEMA_VERSION}); upgrade swarmshaper"
+            )
+        if not whole or version < 1:
+            raise bad(
+                f"schema version {version!r} is not one this swarmshaper reads (1-{SCHEMA_VERSION})"
+            )
+        if "dt" not in meta:
+            raise bad("meta has no 'dt' (the step)")
+        dt = meta.pop("dt")
+        if not _positive(dt):
+            raise bad(f"meta 'dt' must be a positive number, not {dt!r}")
+        need = _V1_ARRAYS if version == 1 else cls._ARRAYS
+        missing = [k for k in need if k not in data]
+        if missing:
+            raise bad(f"missing array '{missing[0]}'")
+        if version == 1:
+            why = _v1_problem(data)
+            if why:
+                raise bad(why)
+            rec = cls._from_v1(float(dt), meta, data)
+        else:
             series = {k[len("series_") :]: v for k, v in data.items() if k.startswith("series_")}
-            return cls(dt=dt, meta=meta, series=series, **{k: data[k] for k in cls._ARRAYS})
-        except KeyError as e:
-            raise InputError("recording", f"missing array {e}", str(path)) from None
+            rec = cls(dt=float(dt), meta=meta, series=series, **{k: data[k] for k in cls._ARRAYS})
+        why = rec.problem()
+        if why:
+            raise bad(why)
+        if rec.formation.size == 0:
+            rec.formation = np.zeros((0, 2))
+        return rec
+
+    def problem(self) -> str | None:
+        """Why this recording's arrays are not a recording, or None.
+
+        Checked: every array's type (numbers; whole numbers for uids, claims,
+        offsets, roles and events) and shape, that they fit together (offsets
+        and samples, uids within the team, one radius and role per uid,
+        events of five columns with known kinds), finite and non-decreasing
+        times, finite positions, finite non-negative radii, a formation of
+        finite ``(m, 2)`` points (or empty) and one-dimensional series.
+        :meth:`load` refuses a file for any of these;
+        :func:`~swarmshaper.analysis.animate.animate` and
+        :func:`~swarmshaper.analysis.replay.replay` refuse a recording in
+        memory for them.
+        """
+        if not _positive(self.dt):
+            return f"dt must be a positive number, not {self.dt!r}"
+        arrays: dict[str, np.ndarray] = {}
+        for name in self._ARRAYS:
+            a = getattr(self, name, None)
+            if not isinstance(a, np.ndarray):
+                return f"'{name}' is not an array"
+            want = "iu" if name in _WHOLE else "biuf"
+            if a.size and a.dtype.kind not in want:
+                kind = "whole numbers" if name in _WHOLE else "numbers"
+                return f"'{name}' must hold {kind}, not {a.dtype}"
+            arrays[name] = a
+        times, off, uid = arrays["times"], arrays["sample_offsets"], arrays["sample_uid"]
+        if times.ndim != 1:
+            return f"'times' must be one-dimensional, not of shape {times.shape}"
+        k = times.shape[0]
+        if uid.ndim != 1:
+            return f"'sample_uid' must be one-dimensional, not of shape {uid.shape}"
+        s = uid.shape[0]
+        if off.shape != (k + 1,) or off[0] != 0 or off[-1] != s or (off[1:] < off[:-1]).any():
+            return "sample offsets do not match the samples"
+        for name, shape in (
+            ("sample_pos", (s, 2)),
+            ("sample_claim", (s,)),
+            ("sample_heading", (s,)),
+            ("sample_wheels", (s, 2)),
+        ):
+            a = arrays[name]
+            if a.shape != shape and not (
+                name in ("sample_heading", "sample_wheels") and not a.size
+            ):
+                return f"'{name}' has shape {a.shape}, not {shape} (one row per robot-sample)"
+        role, radius = arrays["uid_role"], arrays["uid_radius"]
+        if role.ndim != 1:
+            return f"'uid_role' must be one-dimensional, not of shape {role.shape}"
+        u = role.shape[0]
+        if radius.shape != (u,):
+            return f"'uid_radius' has shape {radius.shape}, not ({u},) (one per uid)"
+        if s and (uid.min() < 0 or uid.max() >= u):
+            return "sample uids outside the recorded team"
+        if u and (role.min() < -128 or role.max() > 127):
+            return "uid roles outside -128..127"
+        if not np.isfinite(radius).all() or (radius < 0).any():
+            return "uid radii must be finite and not negative"
+        if not np.isfinite(times).all() or (times[1:] < times[:-1]).any():
+            return "sample times are not finite and increasing"
+        if not np.isfinite(arrays["sample_pos"]).all():
+            return "sample positions are not finite"
+        ev = arrays["events"]
+        if ev.size and (ev.ndim != 2 or ev.shape[1] != 5):
+            return f"'events' has shape {ev.shape}, not (N, 5)"
+        if ev.size and ((ev[:, 2] < 0).any() or (ev[:, 2] >= len(EVENT_KINDS)).any()):
+            return f"event kinds outside 0..{len(EVENT_KINDS) - 1}"
+        form = arrays["formation"]
+        if form.size and (form.ndim != 2 or form.shape[1] != 2):
+            return f"'formation' has shape {form.shape}, not (m, 2) (one row per point)"
+        if form.size and not np.isfinite(form).all():
+            return "'formation' points are not finite"
+        if not isinstance(self.series, dict):
+            return "series is not a table"
+        for name, v in self.series.items():
+            if (
+                not isinstance(v, np.ndarray)
+                or v.ndim != 1
+                or (v.size and v.dtype.kind not in "biuf")
+            ):
+                return f"series '{name}' is not a one-dimensional array of numbers"
+        if not isinstance(self.meta, dict):
+            return "meta is not a table"
+        return None
 
     @classmethod
     def _from_v1(cls, dt: float, meta: dict[str, Any], z: dict[str, np.ndarray]) -> Recording:

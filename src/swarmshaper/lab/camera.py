@@ -21,7 +21,14 @@ import numpy as np
 
 from swarmshaper.errors import InputError
 
-__all__ = ["IMAGE_SUFFIXES", "FileFrames", "LatestFrames", "frames", "open_source"]
+__all__ = [
+    "IMAGE_SUFFIXES",
+    "FileFrames",
+    "LatestFrames",
+    "frames",
+    "image_size",
+    "open_source",
+]
 
 #: FFmpeg's open and read timeouts for a stream URL (ms)
 STREAM_TIMEOUT_MS = 5000
@@ -34,30 +41,120 @@ def frames(source: str | int, field: str = "camera.source") -> Iterator[np.ndarr
     """Grey frames of ``source``, in order: a folder's images sorted by name, a
     video file's frames, or a camera device's (a number).
 
+    Everything that can be checked before the first frame is checked here,
+    not when the frames are read: a folder's every image header (readable,
+    within :data:`~swarmshaper.limits.MAX_IMAGE_PIXELS`, all of the first
+    image's size), read by Pillow without decoding, and a video file's frame
+    size.  Only an image whose data is damaged past its header fails later,
+    when its frame is read (an :class:`InputError` naming that image).
+
     Raises
     ------
     InputError
-        When the source cannot be opened, or a folder holds no image.
+        When the source cannot be opened, a folder holds no image, or an
+        image is unreadable or too large (those name the image as the file).
     """
     import cv2
 
+    _quiet_ffmpeg()
     if isinstance(source, int) or "://" in source:
         return _video(_open_live(source, field))
     path = Path(source)
     if path.is_dir():
-        files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        try:
+            files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        except OSError as e:
+            raise InputError(field, f"cannot list {path.name!r}: {e.strerror or e}") from None
         if not files:
             raise InputError(
                 field, f"the folder {path.name!r} holds no image ({', '.join(IMAGE_SUFFIXES)})"
             )
+        first: tuple[Path, tuple[int, int]] | None = None
+        for f in files:
+            size = image_size(f, field)
+            if first is None:
+                first = (f, size)
+            elif size != first[1]:
+                (w, h), (w0, h0) = size, first[1]
+                raise InputError(
+                    field,
+                    f"is {w} x {h} pixels, the first image {first[0].name!r} {w0} x {h0} "
+                    "(one camera's frames have one size)",
+                    str(f),
+                )
         return _images(files, field)
     if not path.exists():
         raise InputError(field, f"{path.name!r} does not exist")
     with _quiet_stderr():  # FFmpeg's own complaints would make the error two lines
         cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
+        cap.release()
         raise InputError(field, f"{path.name!r} cannot be opened as a video")
+    w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+    try:
+        _check_pixels(w, h, path, field)
+    except InputError:
+        cap.release()
+        raise
     return _video(cap)
+
+
+def _check_pixels(width: int, height: int, path: Path, field: str) -> None:
+    from swarmshaper.limits import MAX_IMAGE_PIXELS
+
+    try:
+        MAX_IMAGE_PIXELS.check(
+            width * height, field, f"{width} x {height} = {width * height} pixels, too many"
+        )
+    except InputError as e:
+        raise e if e.file else e.in_file(str(path)) from None
+
+
+def image_size(path: Path, field: str = "camera.source") -> tuple[int, int]:
+    """An image file's ``(width, height)`` from its header (Pillow; nothing decoded).
+
+    Raises
+    ------
+    InputError
+        Naming the image as the file: unreadable, not an image, or more
+        pixels than :data:`~swarmshaper.limits.MAX_IMAGE_PIXELS`.
+    """
+    import warnings
+
+    from PIL import Image, UnidentifiedImageError
+
+    from swarmshaper.limits import MAX_IMAGE_PIXELS
+
+    file = str(path)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            with Image.open(path) as img:
+                width, height = img.size
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning) as e:
+        import re
+
+        n = re.search(r"\((\d+) pixels\)", str(e))  # Pillow's limit, above ours
+        what = f"its header claims {n.group(1)} pixels" if n else f"too large to decode ({e})"
+        raise InputError(field, f"{what}, too many {MAX_IMAGE_PIXELS.hint()}", file) from None
+    except UnidentifiedImageError:
+        raise InputError(field, "is not a readable image (no image header)", file) from None
+    except OSError as e:
+        raise InputError(field, f"cannot be read: {e.strerror or e}", file) from None
+    except Exception as e:  # noqa: BLE001 - a header Pillow chokes on is the file's fault
+        raise InputError(field, f"is not a readable image ({type(e).__name__})", file) from None
+    _check_pixels(width, height, path, field)
+    return width, height
+
+
+def _quiet_ffmpeg() -> None:
+    """Silence the FFmpeg inside OpenCV (its own lines on stderr, e.g. while decoding
+    a damaged video, would break the one-line errors and litter the output).
+
+    OpenCV reads ``OPENCV_FFMPEG_LOGLEVEL`` when it first uses FFmpeg; -8 is
+    FFmpeg's ``AV_LOG_QUIET``.  A value already set (say, 32 to debug) is kept.
+    """
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
 
 def _open_live(source: str | int, field: str):
@@ -100,9 +197,10 @@ def _images(files: list[Path], field: str) -> Iterator[np.ndarray]:
     import cv2
 
     for f in files:
-        img = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
+        with _quiet_stderr():  # libpng's, libjpeg's and OpenCV's own lines on damaged data
+            img = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
         if img is None:
-            raise InputError(field, f"{f.name!r} is not a readable image")
+            raise InputError(field, f"{f.name!r} is not a readable image", str(f))
         yield img
 
 

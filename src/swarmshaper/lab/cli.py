@@ -35,21 +35,38 @@ def lab() -> None:
 @click.option("--json", "as_json", is_flag=True, help="One JSON object per frame on stdout.")
 @click.option(
     "--save-calibration",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=click.Path(path_type=Path),  # checked by lab poses, in the one-line error format
     default=None,
-    help="Also write the homography found from the reference markers (JSON).",
+    help="Also write the homography in use (found from the reference markers, or read "
+    "from [calibration] file) as JSON, once every frame was reported.",
 )
 def poses(frames_source: str, lab_file: Path, as_json: bool, save_calibration: Path | None) -> None:
-    """Extract robot poses from FRAMES (a folder of images or a video file)."""
-    from swarmshaper.lab.camera import frames
-    from swarmshaper.lab.config import load_lab
-    from swarmshaper.lab.poses import extract
+    """Extract robot poses from FRAMES (a folder of images, a video file, a camera
+    device number or a stream URL).
 
+    Everything that can be checked is checked before the first frame is
+    printed.  If a frame fails later (an image damaged past its header),
+    --json has printed the frames before it, each a whole line, then the
+    error goes to stderr with exit code 2; without --json nothing is printed
+    (docs/lab.md).
+    """
+    from swarmshaper.lab.camera import frames
+    from swarmshaper.lab.config import is_url, load_lab
+    from swarmshaper.lab.poses import check_calibration_out, extract
+
+    src: str | int = frames_source
+    if frames_source.isascii() and frames_source.isdigit() and not Path(frames_source).exists():
+        src = int(frames_source)  # a camera device (a path of that name wins)
+    live = isinstance(src, int) or is_url(src)
     try:
+        if save_calibration is not None:
+            check_calibration_out(save_calibration)
         cfg = load_lab(lab_file)
-        src: str | int = int(frames_source) if frames_source.isdigit() else frames_source
+        if isinstance(src, int) and src > 64:
+            raise InputError("FRAMES", f"camera device {src} is not a device number (0..64)")
+        recs = extract(cfg, frames(src, "FRAMES"), save_calibration, live=live, field="FRAMES")
         out = []
-        for rec in extract(cfg, frames(src, "FRAMES"), save_calibration):
+        for rec in recs:
             if as_json:
                 click.echo(json.dumps(rec))
             else:
@@ -58,6 +75,13 @@ def poses(frames_source: str, lab_file: Path, as_json: bool, save_calibration: P
         if not as_json:
             click.echo("\n".join(out))
     except InputError as e:
+        if e.file is None and not e.field.startswith("--"):
+            # the source's own problems name FRAMES (a path; not a device or a stream),
+            # every other the lab file, as under lab run
+            if e.field != "FRAMES":
+                e = e.in_file(str(lab_file))
+            elif not live:
+                e = e.in_file(frames_source)
         _fail(e)
 
 
@@ -260,10 +284,12 @@ def markers_cmd(lab_file: Path, robots: int, dpi: int, out: Path) -> None:
     """Write a printable sheet of the robots' markers (ids 1..N) and the references."""
     from swarmshaper.lab.config import aruco_dictionary, load_lab
     from swarmshaper.lab.render import marker_sheet
+    from swarmshaper.outdir import check_out_file
 
     try:
         if out.suffix.lower() != ".png":
-            raise InputError("--out", f"must end in .png, not {out.suffix or '(none)'}")
+            raise InputError("--out", f"must end in .png, not {out.suffix or '(none)'}", str(out))
+        check_out_file(out)  # before any work, in the one-line format, naming the path
         cfg = load_lab(lab_file)
         d = aruco_dictionary(cfg.dictionary)
         ids = list(range(1, robots + 1)) + sorted(cfg.reference or ())
@@ -273,8 +299,13 @@ def markers_cmd(lab_file: Path, robots: int, dpi: int, out: Path) -> None:
 
         page = marker_sheet(d, ids, cfg.marker_size, dpi)
         tmp = out.with_name(f".{out.name}.tmp.png")
-        if not cv2.imwrite(str(tmp), page):
-            raise InputError("--out", f"cannot write {out.name}")
+        from swarmshaper.lab.camera import _quiet_stderr
+
+        with _quiet_stderr():  # OpenCV's own warning would come before our line
+            written = cv2.imwrite(str(tmp), page)
+        if not written:
+            tmp.unlink(missing_ok=True)
+            raise InputError("--out", "cannot write it", str(out))
         tmp.replace(out)
     except InputError as e:
         _fail(e)

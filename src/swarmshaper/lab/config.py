@@ -22,8 +22,11 @@
     [tracking]
     lost_after_s = 0.5          # a robot not seen keeps its last pose this long
 
-Other tables (``[link]``, ``[controller]``, ``[emulator]``) belong to
-``lab run`` and are kept as given.
+The other tables (``[link]``, ``[controller]``, ``[emulator]``) belong to
+``lab run``, which validates them; here they are kept as given.  Any other
+top-level key (a misspelt table) is refused, naming it, as are two spellings
+of one marker id (``40`` and ``040``), two markers for one robot, and marker
+ids the dictionary does not have.
 """
 
 from __future__ import annotations
@@ -35,11 +38,14 @@ from typing import Annotated, Any
 
 from pydantic import Field
 
-from swarmshaper.errors import InputError
+from swarmshaper.errors import InputError, suggest
 from swarmshaper.options import Finite, NonNegative, Positive, StrictModel, validate_options
 from swarmshaper.tomlfile import read_toml
 
-__all__ = ["LabConfig", "load_lab", "aruco_dictionary", "is_url"]
+__all__ = ["LAB_TABLES", "LabConfig", "load_lab", "aruco_dictionary", "is_url"]
+
+#: the tables of a lab file: ``lab poses``'s four, then ``lab run``'s three
+LAB_TABLES = ("camera", "markers", "calibration", "tracking", "link", "controller", "emulator")
 
 Point = Annotated[list[Finite], Field(min_length=2, max_length=2)]
 
@@ -83,9 +89,27 @@ def is_url(source: str | int) -> bool:
 
 
 def _marker_id(key: str, field: str) -> int:
-    if not key.isdigit() or len(key) > 7:
+    if not (key.isascii() and key.isdigit()) or len(key) > 7:
         raise InputError(field, f"{key!r} is not a marker id (a whole number)")
     return int(key)
+
+
+def _marker_ids(table: dict[str, Any], field: str, dictionary: Any, name: str) -> dict[int, Any]:
+    """``{"40": v, ...}`` keyed by marker id: whole numbers the dictionary has, each
+    given once (``40`` and ``040`` are one id, given twice)."""
+    n_ids = int(dictionary.bytesList.shape[0])
+    out: dict[int, Any] = {}
+    spelt: dict[int, str] = {}
+    for key, value in table.items():
+        i = _marker_id(key, f"{field}.{key}")
+        if i in out:
+            raise InputError(
+                f"{field}.{key}", f"marker id {i} is given twice ({spelt[i]!r} and {key!r})"
+            )
+        if i >= n_ids:
+            raise InputError(f"{field}.{key}", f"{name} has marker ids 0..{n_ids - 1}, not {i}")
+        out[i], spelt[i] = value, key
+    return out
 
 
 @dataclass(frozen=True)
@@ -145,32 +169,49 @@ class LabConfig:
 
 def lab_from_dict(data: dict[str, Any], base_dir: Path = Path(".")) -> LabConfig:
     """Validate the ``[camera]``, ``[markers]``, ``[calibration]`` and ``[tracking]``
-    tables (other tables are kept for ``lab run``)."""
+    tables (``lab run``'s ``[link]``, ``[controller]`` and ``[emulator]`` are kept
+    for it); any other top-level key is refused."""
+    for key, value in data.items():
+        if key not in LAB_TABLES:
+            what = "table" if isinstance(value, dict) else "key"
+            hint = suggest(key, LAB_TABLES) or f" (the tables are {', '.join(LAB_TABLES)})"
+            raise InputError(key, f"unknown {what}{hint}")
+        if not isinstance(value, dict):
+            raise InputError(key, f"must be a table ([{key}]), not {type(value).__name__}")
     if "camera" not in data:
         raise InputError("camera", "required table is missing")
     cam = validate_options(CameraModel, data["camera"], "camera")
     mk = validate_options(MarkersModel, data.get("markers"), "markers")
     cal = validate_options(CalibrationModel, data.get("calibration"), "calibration")
     tr = validate_options(TrackingModel, data.get("tracking"), "tracking")
-    aruco_dictionary(mk.dictionary)
+    dictionary = aruco_dictionary(mk.dictionary)
     if (cal.reference is None) == (cal.file is None):
         raise InputError("calibration", "give exactly one of 'reference' or 'file'")
     reference = None
     if cal.reference is not None:
-        reference = {
-            _marker_id(k, f"calibration.reference.{k}"): (float(v[0]), float(v[1]))
-            for k, v in cal.reference.items()
-        }
+        ids = _marker_ids(cal.reference, "calibration.reference", dictionary, mk.dictionary)
+        reference = {i: (float(v[0]), float(v[1])) for i, v in ids.items()}
         if len(reference) < 4:
             raise InputError(
                 "calibration.reference", f"needs at least 4 markers, got {len(reference)}"
             )
     robots = None
     if mk.robots is not None:
-        robots = {_marker_id(k, f"markers.robots.{k}"): int(v) for k, v in mk.robots.items()}
+        robots = {
+            i: int(v)
+            for i, v in _marker_ids(mk.robots, "markers.robots", dictionary, mk.dictionary).items()
+        }
         if reference is not None and set(robots) & set(reference):
             both = sorted(set(robots) & set(reference))[0]
             raise InputError(f"markers.robots.{both}", "is also a calibration reference marker")
+        marker_of: dict[int, int] = {}
+        for mid, uid in robots.items():
+            if uid in marker_of:
+                raise InputError(
+                    f"markers.robots.{mid}",
+                    f"robot {uid} already carries marker {marker_of[uid]} (one marker a robot)",
+                )
+            marker_of[uid] = mid
     known = {"camera", "markers", "calibration", "tracking"}
     return LabConfig(
         source=cam.source,

@@ -35,11 +35,13 @@ __all__ = [
     "Pose",
     "PoseTracker",
     "calibrate",
+    "check_calibration_out",
     "detect_markers",
     "extract",
     "load_homography",
     "marker_pose",
     "save_homography",
+    "write_calibration",
 ]
 
 
@@ -201,17 +203,33 @@ class PoseTracker:
         return out
 
 
-def extract(config, frame_iter, calibration_out=None) -> Iterator[dict]:
+def extract(
+    config,
+    frame_iter,
+    calibration_out=None,
+    *,
+    live: bool = False,
+    field: str = "camera.source",
+) -> Iterator[dict]:
     """``lab poses``: one JSON-able object per frame,
     ``{"frame": k, "time": t, "robots": [pose, ...]}`` (:meth:`Pose.as_json`).
 
     The calibration is the saved homography, or found from the reference
     markers in the first ``config.calibration_frames`` frames (those frames
-    are buffered, then reported like the others), and then written to
-    ``calibration_out`` if given.
+    are buffered, then reported like the others).  Everything is checked
+    before the first object is yielded: the calibration, and that
+    ``calibration_out`` can be written (:func:`check_calibration_out`).
+
+    ``calibration_out``, if given, receives the homography in use
+    (:func:`save_homography`), written whole or not at all: after the last
+    frame was reported, so that a frame failing on the way writes nothing;
+    with ``live`` (a device or a stream, which may never end) as soon as the
+    calibration is known.  ``field`` is the source's name in errors.
     """
     from swarmshaper.lab.config import aruco_dictionary
 
+    if calibration_out is not None:
+        check_calibration_out(calibration_out)
     dictionary = aruco_dictionary(config.dictionary)
     it = iter(frame_iter)
     buffered: list[list[Detection]] = []
@@ -231,12 +249,10 @@ def extract(config, frame_iter, calibration_out=None) -> Iterator[dict]:
             if len(seen) == len(config.reference):
                 break
         if not buffered:
-            raise InputError("camera.source", "no frame could be read")
+            raise InputError(field, "no frame could be read")
         h = calibrate(list(seen.values()), config.reference)
-        if calibration_out is not None:
-            from pathlib import Path
-
-            Path(calibration_out).write_text(save_homography(h))
+    if calibration_out is not None and live:
+        write_calibration(calibration_out, h)
     tracker = PoseTracker(
         config.lost_after,
         None if config.robots is None else set(config.robots),
@@ -258,6 +274,54 @@ def extract(config, frame_iter, calibration_out=None) -> Iterator[dict]:
     for img in it:
         yield report(detect_markers(img, dictionary))
         k += 1
+    if calibration_out is not None and not live:
+        write_calibration(calibration_out, h)
+
+
+#: the field of the calibration output in errors
+CALIBRATION_OUT = "--save-calibration"
+
+
+def check_calibration_out(path) -> None:
+    """Refuse a calibration output that cannot be written, before any work (field
+    ``--save-calibration``, the path named): a directory, a folder that does not
+    exist, or one where no file can be created.  Nothing is created."""
+    from pathlib import Path
+
+    from swarmshaper.outdir import check_out_file
+
+    try:
+        check_out_file(Path(path))
+    except InputError as e:
+        raise InputError(CALIBRATION_OUT, e.problem, str(path)) from None
+    except (OSError, ValueError) as e:  # ValueError: a NUL character in the path
+        why = getattr(e, "strerror", None) or str(e)
+        raise InputError(CALIBRATION_OUT, f"cannot write there: {why}", str(path)) from None
+
+
+def write_calibration(path, h: np.ndarray) -> None:
+    """Write :func:`save_homography` of ``h`` to ``path``, whole or not at all (a
+    temporary file beside it, renamed onto it)."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    target = Path(os.path.abspath(path))
+    tmp = None
+    try:
+        fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+        tmp = Path(name)
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(save_homography(h))
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0o600 -> the usual mode of a new file
+        os.replace(tmp, target)
+    except (OSError, ValueError) as e:
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
+        why = getattr(e, "strerror", None) or str(e)
+        raise InputError(CALIBRATION_OUT, f"cannot write: {why}", str(path)) from None
 
 
 def save_homography(h: np.ndarray) -> str:
@@ -277,7 +341,7 @@ def load_homography(path) -> np.ndarray:
     try:
         data = json.loads(text)
         h = np.asarray(data["pixel_to_world"], dtype=float)
-    except (ValueError, KeyError, TypeError):
+    except (ValueError, KeyError, TypeError, RecursionError):
         raise InputError("calibration.file", "is not a calibration file (pixel_to_world)") from None
     if h.shape != (3, 3) or not np.all(np.isfinite(h)) or abs(np.linalg.det(h)) < 1e-15:
         raise InputError("calibration.file", "pixel_to_world must be a finite, invertible 3 x 3")

@@ -39,6 +39,7 @@ __all__ = [
     "emulated_lab",
     "emulator_key",
     "lab_setup",
+    "ipv4_host",
     "live_key",
     "robot_addresses",
     "run_emulated",
@@ -58,17 +59,64 @@ class LinkModel(StrictModel):
     key_file: str | None = None
 
 
+def ipv4_host(host: str, field: str) -> str:
+    """A robot's host as the IPv4 address the link sends to.
+
+    A dotted quad is taken as it is; a host name is resolved, once, to its
+    first IPv4 address.  IPv6 addresses are refused: the link's socket and
+    the robots' firmware (``docs/robot_loop.ino``) speak IPv4 only.
+
+    Raises
+    ------
+    InputError
+        For ``field``: an IPv6 address, a malformed address, or a name that
+        does not resolve to an IPv4 address.
+    """
+    import ipaddress
+    import socket
+
+    if not host or not host.isprintable() or host != host.strip():
+        raise InputError(field, f"{host!r} is not a host name or an IPv4 address")
+    if ":" in host or host.startswith("["):
+        raise InputError(
+            field,
+            f"{host!r} is an IPv6 address: the link speaks IPv4 only (give the robot's "
+            "IPv4 address, e.g. 192.168.1.20)",
+        )
+    if all(c.isdigit() or c == "." for c in host):  # no "1.2.3" for 1.2.0.3, no 300.1.1.1
+        try:
+            return str(ipaddress.IPv4Address(host))
+        except ValueError:
+            raise InputError(field, f"{host!r} is not an IPv4 address (a.b.c.d)") from None
+    try:
+        infos = socket.getaddrinfo(host, None, socket.AF_INET, socket.SOCK_DGRAM)
+    except (OSError, UnicodeError) as e:  # gaierror, or a label IDNA cannot encode
+        why = getattr(e, "strerror", None) or str(e) or type(e).__name__
+        raise InputError(
+            field, f"the host {host!r} does not resolve to an IPv4 address ({why})"
+        ) from None
+    if not infos:
+        raise InputError(field, f"the host {host!r} does not resolve to an IPv4 address")
+    return str(infos[0][4][0])
+
+
 def robot_addresses(link: LinkModel) -> dict[int, tuple[str, int]]:
-    """``[link] robots = { 0 = "192.168.1.20:47000", ... }`` checked and parsed."""
+    """``[link] robots = { 0 = "192.168.1.20:47000", ... }`` checked and parsed, each
+    host resolved to its IPv4 address (:func:`ipv4_host`)."""
     out: dict[int, tuple[str, int]] = {}
     for key, value in (link.robots or {}).items():
         field = f"link.robots.{key}"
-        if not key.isdigit() or len(key) > 6:
+        if not (key.isascii() and key.isdigit()) or len(key) > 6:
             raise InputError(field, f"{key!r} is not a robot uid (a whole number)")
         host, sep, port = value.rpartition(":")
-        if not sep or not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+        if host.startswith("[") or host.count(":"):  # [::1]:47000, fe80::1:47000
+            ipv4_host(host, field)  # refused, saying why
+        ok = port.isascii() and port.isdigit() and len(port) <= 5
+        if not sep or not host or not ok or not 1 <= int(port) <= 65535:
             raise InputError(field, f"{value!r} is not host:port")
-        out[int(key)] = (host, int(port))
+        if int(key) in out:
+            raise InputError(field, f"robot {int(key)} is given twice")
+        out[int(key)] = (ipv4_host(host, field), int(port))
     return out
 
 
@@ -313,6 +361,7 @@ def lab_setup(cfg: LabConfig) -> LabSetup:
 
     link_o = validate_options(LinkModel, cfg.extra.get("link"), "link")
     addresses = robot_addresses(link_o)
+    link_o = link_o.model_copy(update={"address": ipv4_host(link_o.address, "link.address")})
     if "controller" not in cfg.extra:
         raise InputError("controller", 'required table is missing (scenario = "file.toml")')
     ctl = validate_options(ControllerModel, cfg.extra["controller"], "controller")
