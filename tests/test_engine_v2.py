@@ -371,12 +371,16 @@ def test_every_dynamics_is_deterministic(model):
 
 @pytest.mark.parametrize("stage", sorted(SAFETY.names()))
 def test_every_safety_stage_is_deterministic_and_counted(stage):
+    extra = {}
+    if SAFETY.get(stage).acts_on == "wheels":  # a wheel stage needs wheeled robots
+        extra["dynamics"] = {"model": "two-wheeled", "adapter": "near-identity", "wheel_base": 1.0}
     d = ch2_dict(
         protocol="ch2-conflict",
         seed=6,
         safety=[{"stage": stage}],
         robots={"radius": 1.0},
         stop={"t_max": 2.0},
+        **extra,
     )
     a, b = run(scenario_from_dict(d)), run(scenario_from_dict(d))
     np.testing.assert_array_equal(a.recording.positions, b.recording.positions)
