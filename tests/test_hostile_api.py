@@ -387,6 +387,95 @@ def test_random_followers_are_the_old_draw(count, side, tries, seed):
     assert r_new.bit_generator.state == r_old.bit_generator.state
 
 
+def _old_corner_reference(starts, corners, centre):
+    """``corner_reference`` before issue 22: the turn searched on the whole team."""
+    from scipy.optimize import linear_sum_assignment, minimize_scalar
+
+    k = corners - centre
+    rel = starts - centre
+
+    def cost(theta):
+        c, sn = np.cos(theta), np.sin(theta)
+        turned = k @ np.array([[c, sn], [-sn, c]])
+        d = np.hypot(*(rel[:, None, :] - turned[None, :, :]).transpose(2, 0, 1))
+        r, col = linear_sum_assignment(d)
+        return float(d[r, col].sum())
+
+    f = starts.shape[0]
+    grid = 720 if f <= 50 else max(60, 36000 // f)
+    thetas = np.linspace(0.0, 2.0 * np.pi, grid, endpoint=False)
+    values = np.array([cost(t) for t in thetas])
+    best = int(np.argmin(values))
+    step = 2.0 * np.pi / grid
+    fine = minimize_scalar(
+        cost,
+        bounds=(thetas[best] - step, thetas[best] + step),
+        method="bounded",
+        options={"xatol": 1e-9},
+    )
+    return float(min(values[best], fine.fun))
+
+
+def _corner_case(f, seed):
+    rng = np.random.default_rng(seed)
+    starts = rng.uniform(-30.0, 30.0, (f, 2))
+    a = np.sort(rng.uniform(0.0, 2.0 * np.pi, f))
+    centre = np.array([1.5, -2.0])
+    return starts, centre + 4.0 * np.column_stack([np.cos(a), np.sin(a)]), centre
+
+
+@pytest.mark.parametrize("f", [7, 60])
+def test_the_corner_reference_of_a_team_is_unchanged(f):
+    from swarmshaper.objectives.corners import corner_reference
+
+    starts, corners, centre = _corner_case(f, f)
+    assert corner_reference(starts, corners, centre) == _old_corner_reference(
+        starts, corners, centre
+    )
+
+
+def test_the_corner_reference_of_a_large_team_is_one_turns_exact_cost(monkeypatch):
+    """Beyond CORNER_SEARCH_MAX followers the turn is searched on a subsample and the
+    whole team assigned once at it: the cost of a turn, so at least the exact one."""
+    import swarmshaper.objectives.corners as corners_mod
+
+    monkeypatch.setattr(corners_mod, "CORNER_SEARCH_MAX", 50)
+    monkeypatch.setattr(corners_mod, "CORNER_SEARCH_SAMPLE", 20)
+    starts, corners, centre = _corner_case(80, 3)
+    calls = []
+    real = corners_mod._turn_cost
+    monkeypatch.setattr(
+        corners_mod, "_turn_cost", lambda rel, k, t: calls.append(rel.shape[0]) or real(rel, k, t)
+    )
+    got = corners_mod.corner_reference(starts, corners, centre)
+    assert calls.count(80) == 1 and set(calls) == {20, 80}  # one assignment of the team
+    exact = _old_corner_reference(starts, corners, centre)
+    assert exact <= got <= 1.05 * exact
+
+
+def test_corner_errors_are_the_loop_they_replace():
+    from swarmshaper.engine.world import role_code
+    from swarmshaper.measures.leader_follower import corner_errors
+    from swarmshaper.protocols.ch5_desired import CornerFormation, desired_point, view_angle_error
+
+    rng = np.random.default_rng(4)
+    x = rng.uniform(-12.0, 12.0, (60, 2))
+    roles = np.full(60, role_code("follower"), dtype=np.int8)
+    roles[:2] = role_code("leader")
+    corners = CornerFormation(corner_range=4.0)
+    kappa, err, ang = corner_errors(x, roles, corners, 10.0)
+    lead, fol = x[:2], x[2:]
+    zbar = lead.mean(axis=0)
+    for k in range(fol.shape[0]):
+        near = np.hypot(*(fol - fol[k]).T) <= 10.0
+        near[k] = False
+        others = fol[near]
+        want = fol[k] + desired_point(lead - fol[k], others - fol[k], 4.0, "centroid")
+        np.testing.assert_allclose(kappa[k], want, atol=1e-12)
+        assert err[k] == pytest.approx(np.hypot(*(fol[k] - want)), abs=1e-12)
+        assert ang[k] == pytest.approx(view_angle_error(fol[k] - zbar, others - zbar), abs=1e-12)
+
+
 # -- 4. the Python API ---------------------------------------------------------------------
 
 

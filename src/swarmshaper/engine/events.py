@@ -59,8 +59,9 @@ class Join:
         and the chosen try is then drawn for real: the points and the
         generator's state afterwards are those of the one-try-at-a-time loop
         (:func:`_place_one`, which other bit generators run), at a small part
-        of its cost (3,000 robots joining a packed team: 57 s before, about a
-        second now; docs/PERFORMANCE.md).
+        of its cost, linear in ``count`` where the loop's was quadratic
+        (10,000 robots joining: 72 s of CPU before, about 6 s now;
+        docs/PERFORMANCE.md).
         """
         if self.positions is not None:
             return self.positions
@@ -96,8 +97,11 @@ class Join:
 #: random draws a robot placed by ``join = { count, near }`` tries
 JOIN_TRIES = 1000
 _LOW32 = np.uint64(0xFFFFFFFF)
-#: the newest placed robots checked by brute force before the KD-tree is rebuilt
-_RECENT = 512
+#: tries drawn one at a time before blocks of tries are drawn ahead
+_SCALAR_TRIES = 4
+#: the newest placed robots checked by brute force before the KD-tree is rebuilt: about
+#: the square root of the team (a rebuild costs ~ n log n, each block of tries ~ recent)
+_RECENT = (16, 1024)
 
 
 def _draw(
@@ -133,7 +137,8 @@ def _place_one(rng: np.random.Generator, placed: np.ndarray, near: float, gap: f
 
 class _Nearest:
     """Distance to the nearest placed robot: a KD-tree over all but the newest few,
-    which are checked by brute force (rebuilt every :data:`_RECENT` robots)."""
+    which are checked by brute force (rebuilt every ``sqrt(n)`` robots, within
+    :data:`_RECENT`)."""
 
     def __init__(self, buf: np.ndarray, n: int) -> None:
         self.buf = buf
@@ -148,16 +153,19 @@ class _Nearest:
     def grow(self, n: int) -> None:
         """The first ``n`` rows of the buffer are placed now."""
         self.n = n
-        if n - self.n_tree >= _RECENT:
+        lo, hi = _RECENT
+        if n - self.n_tree >= min(hi, max(lo, int(np.sqrt(n)))):
             self._build(n)
 
-    def query(self, p: np.ndarray) -> np.ndarray:
-        """``(k,)`` distances from the points ``p`` ``(k, 2)`` to the nearest placed robot."""
-        d = np.asarray(self.tree.query(p)[0], dtype=float)
+    def query(self, p: np.ndarray, bound: float = np.inf) -> np.ndarray:
+        """``(k,)`` distances from the points ``p`` ``(k, 2)`` to the nearest placed
+        robot, or inf where that is beyond ``bound`` (a pruned, faster search)."""
+        from scipy.spatial.distance import cdist
+
+        d = np.asarray(self.tree.query(p, distance_upper_bound=bound)[0], dtype=float)
         if self.n > self.n_tree:
-            r = self.buf[self.n_tree : self.n]
-            near = ((p[:, None, :] - r[None, :, :]) ** 2).sum(axis=2).min(axis=1)
-            d = np.minimum(d, np.sqrt(near))
+            near = cdist(p, self.buf[self.n_tree : self.n], "sqeuclidean").min(axis=1)
+            d = np.minimum(d, np.where(near <= bound * bound, np.sqrt(near), np.inf))
         return d
 
 
@@ -192,23 +200,23 @@ def _pcg64_tries(bg: np.random.PCG64, state: dict, k: int, m: int, g2: float) ->
     ``uniform(a, b)`` is ``a + (b - a) d``.  Leaves ``bg`` past the words.
     """
     has0, cached0 = int(state["has_uint32"]), int(state["uinteger"])
-    t = np.arange(k)
-    fresh = (t + has0) % 2 == 0  # the anchor's draw takes a fresh word, else the cached half
-    words = np.zeros(k + 1, dtype=np.int64)
-    np.cumsum(2 + fresh, out=words[1:])
+    t = np.arange(k + 1)
+    # the anchor's draw of try t takes a fresh word when (t + has0) is even, else the
+    # half the fresh word of try t - 1 left; so try t starts after 2 t + (fresh before) words
+    fresh = ((t[:-1] + has0) & 1) == 0
+    words = 2 * t + ((t + 1 - has0) >> 1)
     bg.state = state
     raw = bg.random_raw(int(words[-1]))
     first = raw[words[:-1]]  # a fresh try's anchor word
-    hi = first >> np.uint64(32)
-    # the cached half before each try: set by the last fresh word, else the state's
-    held = np.concatenate([[np.uint64(cached0)], hi])
-    src = np.maximum.accumulate(np.where(np.concatenate([[True], fresh]), np.arange(k + 1), 0))
-    cached = held[src]
-    has = np.concatenate([[bool(has0)], fresh])
-    u32 = np.where(fresh, first & _LOW32, cached[:-1])
+    held = np.empty(k + 1, dtype=np.uint64)  # held[j]: the half the word of try j - 1 left
+    held[0] = cached0
+    held[1:] = first >> np.uint64(32)
+    u32 = np.where(fresh, first & _LOW32, held[:-1])
     prod = u32 * np.uint64(m)
     again = (prod & _LOW32) < np.uint64((2**32 - m) % m)
     valid = int(np.argmax(again)) if again.any() else k
+    back = t.copy()  # the cached half before try t: left by try t - 1 if fresh, else kept
+    back[1:] -= ~fresh
     at = words[:-1] + fresh
     unit = 1.0 / 9007199254740992.0
     d1 = (raw[at] >> np.uint64(11)).astype(np.float64) * unit
@@ -218,8 +226,8 @@ def _pcg64_tries(bg: np.random.PCG64, state: dict, k: int, m: int, g2: float) ->
         ang=0.0 + (2.0 * np.pi - 0.0) * d1,
         u=g2 + (1.0 - g2) * d2,
         words=words,
-        has=has,
-        cached=cached,
+        has=np.concatenate([[bool(has0)], fresh]),
+        cached=held[back],
         valid=valid,
     )
 
@@ -245,23 +253,35 @@ def _place_ahead(
 ) -> tuple[np.ndarray | None, int]:
     """:func:`_place_one` for the robot after the ``m`` placed ones, tries drawn ahead.
 
-    Blocks of tries (``block`` first, then doubling) are computed by
-    :func:`_pcg64_tries` and screened with the KD-tree; the try chosen (and
-    any whose distance is within round-off of ``gap`` or of the best) is
-    then drawn for real from its state and checked against the block.
-    Returns the point and the tries used, or ``(None, 0)`` with the generator
-    restored when a real draw differs from the block (then the caller runs
-    :func:`_place_one`).
+    When the last robot needed few tries (``block`` small), the first
+    :data:`_SCALAR_TRIES` are drawn one at a time, for real, and checked
+    with the KD-tree.  Then blocks of tries (``block`` first, then doubling)
+    are computed by :func:`_pcg64_tries` and screened with the KD-tree; the
+    try chosen (and any whose distance is within round-off of ``gap`` or of
+    the best) is then drawn for real from its state and checked against the
+    block.  Returns the point and the tries used, or ``(None, 0)`` with the
+    generator restored when a real draw differs from the block (then the
+    caller runs :func:`_place_one`).
     """
     bg = rng.bit_generator
     placed = buf[:m]
     g2 = (gap / near) ** 2
     tol = 1e-9 * (near + scale)  # far above the round-off of a point's distance
     st0 = bg.state
-    st = st0
     done = 0
     #: the tries so far: (first try, distances, block state, block) or (..., None, point)
     seen: list[tuple[int, np.ndarray, Any, Any]] = []
+    # a team with room: a few tries for real first (a block's set-up costs more)
+    for _ in range(_SCALAR_TRIES if block <= 2 * _SCALAR_TRIES else 0):
+        p = _draw(rng, placed, near, g2)[3]
+        d = float(index.query(p[None, :], gap + tol)[0])
+        if gap - tol <= d < gap + tol:
+            d = _gap_to(placed, p)  # within round-off of gap: decide exactly
+        done += 1
+        if d >= gap:
+            return p, done
+        seen.append((done - 1, np.array([d]), None, p))
+    st = bg.state if done else st0
 
     def real(state: dict, tr: _Tries, t: int) -> np.ndarray | None:
         _seek(bg, state, tr.words[t], tr.has[t], tr.cached[t])
@@ -278,7 +298,7 @@ def _place_ahead(
             ang = tr.ang[:v]
             rad = near * np.sqrt(tr.u[:v])
             pts = placed[tr.idx[:v]] + rad[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
-            d = index.query(pts)
+            d = index.query(pts, gap + tol)  # inf: surely free
             for t in np.flatnonzero(d >= gap - tol).tolist():
                 p = real(st, tr, t)
                 if p is None:

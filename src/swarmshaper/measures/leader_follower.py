@@ -74,7 +74,8 @@ def corner_errors(
     zbar = lead.mean(axis=0)
     tree = cKDTree(x)
     for k, nbrs in enumerate(tree.query_ball_point(x, sensing_range)):
-        others = x[[j for j in nbrs if j != k]]
+        nb = np.asarray(nbrs, dtype=np.intp)  # the same rows, without a Python loop over them
+        others = x[nb[nb != k]]
         kappa[k] = x[k] + desired_point(
             lead - x[k], others - x[k], corners.corner_range, corners.form
         )

@@ -37,6 +37,8 @@ from swarmshaper.options import NonNegative, Positive, StrictModel, validate_opt
 
 __all__ = [
     "AVOIDANCE_STAGES",
+    "CORNER_SEARCH_MAX",
+    "CORNER_SEARCH_SAMPLE",
     "CornersObjective",
     "CornerTable",
     "LeadersTable",
@@ -313,7 +315,11 @@ class CornersObjective(Objective):
                 total = float(x["path_lengths"][fol].sum())
                 m["reference_path_length"] = ref
                 m["path_ratio"] = total / ref if ref > 0 else None
-                m["reference_method"] = "corners-turned"
+                m["reference_method"] = (
+                    "corners-turned"
+                    if int(fol.sum()) <= CORNER_SEARCH_MAX
+                    else "corners-turned-sampled-turn"
+                )
         for key in SUMMARY_KEYS:
             if key in summary:
                 m[key] = summary[key]
@@ -635,6 +641,14 @@ def corner_reference(
     miss a better turn, so the reference is then an upper bound on the exact
     one (a path ratio a little low).
 
+    Beyond :data:`CORNER_SEARCH_MAX` followers the turn is searched that way on a
+    fixed subsample (seeded) of :data:`CORNER_SEARCH_SAMPLE` starts and as
+    many corners, and the reference is the exact ``f x f`` assignment at the
+    turn found: one large assignment instead of some sixty (3,000 followers:
+    about 330 s of CPU before, about 6 s now, docs/PERFORMANCE.md).  It
+    is the cost of a turn, so again an upper bound on the exact reference
+    (the run's ``reference_method`` says ``corners-turned-sampled-turn``).
+
     Parameters
     ----------
     starts
@@ -654,16 +668,39 @@ def corner_reference(
     if s.shape[0] == 0 or s.shape != k.shape or not np.all(np.isfinite(k)):
         return None
     rel = s - np.asarray(centre, dtype=float)
+    f = s.shape[0]
+    if f <= CORNER_SEARCH_MAX:
+        return _best_turn(rel, k, grid)[1]
+    pick = np.random.default_rng(0)
+    sub_s = np.sort(pick.choice(f, CORNER_SEARCH_SAMPLE, replace=False))
+    sub_k = np.sort(pick.choice(f, CORNER_SEARCH_SAMPLE, replace=False))
+    theta = _best_turn(rel[sub_s], k[sub_k], grid)[0]
+    return _turn_cost(rel, k, theta)
+
+
+#: followers up to which :func:`corner_reference` searches the turn on the whole team
+CORNER_SEARCH_MAX = 1000
+#: the subsample beyond it (each angle of the search an assignment of this size)
+CORNER_SEARCH_SAMPLE = 400
+
+
+def _turn_cost(rel: np.ndarray, k: np.ndarray, theta: float) -> float:
+    """Least total distance from ``rel`` to the corners ``k`` turned by ``theta``."""
+    c, sn = np.cos(theta), np.sin(theta)
+    turned = k @ np.array([[c, sn], [-sn, c]])
+    d = np.hypot(*(rel[:, None, :] - turned[None, :, :]).transpose(2, 0, 1))
+    r, col = linear_sum_assignment(d)
+    return float(d[r, col].sum())
+
+
+def _best_turn(rel: np.ndarray, k: np.ndarray, grid: int | None) -> tuple[float, float]:
+    """The grid search and refinement of :func:`corner_reference`: ``(turn, cost)``."""
 
     def cost(theta: float) -> float:
-        c, sn = np.cos(theta), np.sin(theta)
-        turned = k @ np.array([[c, sn], [-sn, c]])
-        d = np.hypot(*(rel[:, None, :] - turned[None, :, :]).transpose(2, 0, 1))
-        r, col = linear_sum_assignment(d)
-        return float(d[r, col].sum())
+        return _turn_cost(rel, k, theta)
 
     if grid is None:
-        f = s.shape[0]
+        f = rel.shape[0]
         grid = 720 if f <= 50 else max(60, 36000 // f)
     thetas = np.linspace(0.0, 2.0 * np.pi, grid, endpoint=False)
     values = np.array([cost(t) for t in thetas])
@@ -675,4 +712,6 @@ def corner_reference(
         method="bounded",
         options={"xatol": 1e-9},
     )
-    return float(min(values[best], fine.fun))
+    if fine.fun < values[best]:
+        return float(fine.x), float(fine.fun)
+    return float(thetas[best]), float(values[best])
