@@ -186,6 +186,19 @@ def with_case(raw: dict[str, Any], case: str, t_fault: float | None) -> dict[str
     return raw
 
 
+def _refused(protocol: str, seed: int, t: float) -> str | None:
+    """Why the protocol's task refuses a removal at ``t`` (its objective's own
+    check: Chapter 5's leader-follower teams take no events), or None."""
+    from swarmshaper.errors import InputError
+    from swarmshaper.scenario import scenario_from_dict
+
+    try:
+        scenario_from_dict(with_case(task_scenario(protocol, seed), "removal", t))
+    except InputError as e:
+        return f"refused: {e.problem}"
+    return None
+
+
 def _connected(positions: np.ndarray, radius: float) -> bool:
     """Whether the disc graph of ``positions`` under ``radius`` is connected (omniscient)."""
     from scipy.sparse import coo_matrix
@@ -363,6 +376,8 @@ def reproduce(
             why = applicable(p, c)
             if c == "removal" and why is None and t_med[p] is None:
                 why = "no fault-free formation to time it"
+            if c == "removal" and why is None:
+                why = _refused(p, seed_of[p][0], round(0.5 * t_med[p], 2))
             if why is not None:
                 not_run[(p, c)] = why
                 continue
