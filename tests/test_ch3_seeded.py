@@ -78,8 +78,13 @@ def test_a_robot_beside_the_seed_takes_the_nearest_site_and_settles():
 
 def test_without_a_seed_nobody_settles_and_waiting_robots_circle_in_place():
     start = [[0.0, 0.0], [10.0, 3.0], [-4.0, 12.0]]
-    sc = _scenario(start, t_max=2.0, options={"seed_robot": 99, "dither_period": 2.0})
+    sc = _scenario(start, t_max=2.0, options={"dither_period": 2.0})
     sim = build_simulation(sc)
+    # no robot is the seed: a scenario refuses a seed_robot not in the team, so the
+    # brain is given one by hand (uid 99 never exists) and the run restarted
+    brain = sim.brains["robot"]
+    brain.options = brain.options.model_copy(update={"seed_robot": 99})
+    sim.reset()
     sim.run()
     assert not _settled(sim).any()
     # one full period of the circle brings each robot back where it started
