@@ -60,28 +60,3 @@ def cli_in_process(*args, cwd=None) -> CliResult:
         warnings.formatwarning(w.message, w.category, w.filename, w.lineno) for w in caught
     )
     return CliResult(code, out.getvalue(), text)
-
-
-#: tests that take 10-50 s on the 2-core machine: started first, so that the two
-#: xdist workers share them instead of one worker finishing them alone at the end
-LONG_TESTS = (
-    "tests/test_ch3_protocol.py::test_reproduce_small",
-    "tests/test_engine_v2.py::test_chapter_2_on_two_wheeled_robots",
-    "tests/test_ch5_leader_follower.py::test_twenty_random_starts",
-    "tests/test_ch3_seeded.py::test_the_section_3_6_case_converges",
-    "tests/test_ch3_protocol.py::test_section_3_6_plus_converges",
-    "tests/test_lab_run.py::test_lab_run_cli_json_and_bad_input",
-    "tests/test_ch5_leader_follower.py::test_robust_runs_still_reach_the_polygon",
-    "tests/test_cli.py::test_simulate_out_writes_files",
-    "tests/test_ch3_protocol.py::test_faithful_protocol_reaches_the_thesis_stop",
-    "tests/test_convergence.py::test_thesis_case_converges_for_20_consecutive_seeds",
-    "tests/test_engine.py::test_every_protocol_is_deterministic[ch3-scalable]",
-    "tests/test_engine.py::test_translation_invariance[ch3-scalable]",
-    "tests/test_lab_auth.py::test_rehearsal_under_a_forger",
-    "tests/test_lab_live.py::test_rehearsal_scenario_1_live_against_lab_emulate",
-)
-
-
-def pytest_collection_modifyitems(config, items):
-    """Long tests first (a stable sort: the rest keep their order)."""
-    items.sort(key=lambda item: not item.nodeid.startswith(LONG_TESTS))
