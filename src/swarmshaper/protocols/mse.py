@@ -101,6 +101,7 @@ __all__ = ["MseMemory", "MseOptions", "MseProtocol", "N_VALUES"]
 N_VALUES = 8
 #: at most this many window cells are held at once (robots x cells), to bound memory
 _CHUNK_CELLS = 262_144
+_CORNER_SIGNS = np.array([1.0, -1.0, -1.0, 1.0])
 
 
 def _fraction(v: float) -> float:
@@ -235,6 +236,7 @@ class MseProtocol(Brain):
         self._informed_pose = facts.pose if facts.pose is not None else facts.informed_pose
         self._everyone_knows = facts.pose is not None
         self._deployed: dict[int, tuple[bool, float, float, float]] = {}
+        self._black_pad: np.ndarray | None = None
 
     @classmethod
     def check_team(cls, options: MseOptions, n_uids: int) -> None:
@@ -515,6 +517,12 @@ class MseProtocol(Brain):
         ``(E,)`` the observer of each link and ``d`` ``(E, 2)`` its sensed
         displacement: each robot marks its own neighbours' blocks, located in its
         own placement.
+
+        The window is a square of cells in the robot's own placement, so distances
+        and means are taken in the shape's frame, where the cell centres separate
+        into a column coordinate and a row coordinate (a turn and a shift keep
+        distances and map weighted means to weighted means); the means are then
+        placed in the world.
         """
         n = p.shape[0]
         o = self.options
@@ -524,24 +532,30 @@ class MseProtocol(Brain):
         # neighbours' cells in each observer's own placement (j located in i's frame)
         pj = p[obs] + d
         rj, cj = self._cells(pj, bp[obs], bh[obs])
+        # the robot in its own placement's frame
+        ex = p[:, 0] - bp[:, 0]
+        ey = p[:, 1] - bp[:, 1]
+        lx = cb * ex + sb * ey
+        ly = -sb * ex + cb * ey
+        black_pad, pad = self._black_padded()
+        rp, cp = black_pad.shape
+        black_flat = black_pad.ravel()
         out = np.zeros((n, 2))
         starts = np.searchsorted(obs, np.arange(n + 1))
         chunk = max(1, _CHUNK_CELLS // (size * size))
         for a in range(0, n, chunk):
             b = min(n, a + chunk)
             m = b - a
-            rr = row[a:b, None, None] + off[None, :, None]  # (m, size, 1)
-            cc = col[a:b, None, None] + off[None, None, :]  # (m, 1, size)
-            rr, cc = np.broadcast_arrays(rr, cc)
-            ok = (rr >= 0) & (rr < self.rows) & (cc >= 0) & (cc < self.cols)
-            black = ok & (
-                self.grey[np.clip(rr, 0, self.rows - 1), np.clip(cc, 0, self.cols - 1)] == 0.0
-            )
+            rr = row[a:b, None] + off[None, :]  # (m, size) window rows
+            cc = col[a:b, None] + off[None, :]  # (m, size) window columns
+            # black cells of the window; off the image, the padding's (none)
+            rpi = np.clip(rr + pad, 0, rp - 1)
+            cpi = np.clip(cc + pad, 0, cp - 1)
+            black = black_flat.take(rpi[:, :, None] * cp + cpi[:, None, :])
             # occupied cells: each neighbour's block of half-width rho_o, marked on a
             # difference array of the window and summed
             la, lb = starts[a], starts[b]
             side = size + 1
-            occ = np.zeros(m * side * side, dtype=np.int64)
             if lb > la:
                 li = obs[la:lb] - a
                 base_r = row[obs[la:lb]] - s
@@ -563,28 +577,51 @@ class MseProtocol(Brain):
                         base + (r2 + 1) * side + c2 + 1,
                     ]
                 )
-                signs = np.repeat(np.array([1, -1, -1, 1], dtype=np.int64), li.size)
-                occ += np.bincount(corners, weights=signs, minlength=occ.size).astype(np.int64)
-            occ3 = occ.reshape(m, side, side)
-            occupied = occ3.cumsum(axis=1).cumsum(axis=2)[:, :size, :size] > 0
-            free = black & ~occupied
-            wx, wy = self._world(
-                rr, cc, bp[a:b, None, None, :], cb[a:b, None, None], sb[a:b, None, None]
-            )
-            ddx = wx - p[a:b, 0, None, None]
-            ddy = wy - p[a:b, 1, None, None]
-            dd = np.sqrt(ddx * ddx + ddy * ddy)
+                signs = np.repeat(_CORNER_SIGNS, li.size)
+                occ = np.bincount(corners, weights=signs, minlength=m * side * side)
+                # the 2-D prefix sum of the difference array, as two products with a
+                # triangle of ones (exact on these small whole numbers; a cumsum along
+                # the short axes is several times slower)
+                tri = self._prefix_triangle(size)
+                occupied = (tri @ occ.reshape(m, side, side)) @ tri.T > 0.5
+                free = black & ~occupied
+            else:
+                free = black
+            # window centres in the shape's frame: x by column, y by row
+            x = (cc + 1 - self.c0) * self.cell
+            y = (self.rows - rr - self.r0) * self.cell
+            dx = x - lx[a:b, None]
+            dy = y - ly[a:b, None]
+            dd = np.sqrt(dy[:, :, None] ** 2 + dx[:, None, :] ** 2)
             # CalWeightFunction: (1 + cos(pi d / rho)) / 2 within rho
             k = np.where(dd <= self.rho, (1.0 + np.cos(np.pi * dd / self.rho)) / 2.0, 0.0)
             pa = p[a:b]
             for mask, gain in ((black, o.fill_gain), (free, o.explore_gain)):
-                wk = np.where(mask, k, 0.0).reshape(m, -1)
-                tw = wk.sum(axis=1)
-                mx = (wk * wx.reshape(m, -1)).sum(axis=1)
-                my = (wk * wy.reshape(m, -1)).sum(axis=1)
+                wk = k * mask
+                tw = wk.sum(axis=(1, 2))
+                mx = np.einsum("mrc,mc->m", wk, x)
+                my = np.einsum("mrc,mr->m", wk, y)
                 has = tw > 0
-                tx = np.where(has, mx / np.where(has, tw, 1.0), pa[:, 0])
-                ty = np.where(has, my / np.where(has, tw, 1.0), pa[:, 1])
+                safe = np.where(has, tw, 1.0)
+                mx /= safe
+                my /= safe
+                tx = mx * cb[a:b] - my * sb[a:b] + bp[a:b, 0]
+                ty = mx * sb[a:b] + my * cb[a:b] + bp[a:b, 1]
+                tx = np.where(has, tx, pa[:, 0])
+                ty = np.where(has, ty, pa[:, 1])
                 out[a:b, 0] += gain * (tx - pa[:, 0])
                 out[a:b, 1] += gain * (ty - pa[:, 1])
         return out
+
+    @staticmethod
+    def _prefix_triangle(size: int) -> np.ndarray:
+        """``(size, size + 1)``: row i sums entries 0..i (a prefix sum as a product)."""
+        return np.tril(np.ones((size, size + 1)))
+
+    def _black_padded(self) -> tuple[np.ndarray, int]:
+        """The black cells with a border of outside cells wider than the window, built
+        once: a window index clipped into the border reads outside, as off the image."""
+        if self._black_pad is None:
+            pad = self.rho_s + 1
+            self._black_pad = np.pad(self.grey == 0.0, pad, constant_values=False)
+        return self._black_pad, self.rho_s + 1
