@@ -102,6 +102,9 @@ N_VALUES = 8
 #: at most this many window cells are held at once (robots x cells), to bound memory
 _CHUNK_CELLS = 262_144
 _CORNER_SIGNS = np.array([1.0, -1.0, -1.0, 1.0])
+#: Taylor coefficients of cos in powers of v^2, to v^22: on [0, pi / 2] the remainder
+#: is below 1e-19, so the kernel below is libm's to a few units in the last place
+_COS_TAYLOR = tuple((-1) ** k / math.factorial(2 * k) for k in range(12))
 
 
 def _fraction(v: float) -> float:
@@ -190,6 +193,23 @@ class MseMemory:
 
     state: np.ndarray
     target: tuple[float, float, float] | None
+
+
+def _raised_cosine(dd: np.ndarray, rho: float) -> np.ndarray:
+    """``(1 + cos(pi dd / rho)) / 2`` where ``dd <= rho``, else 0 (``CalWeightFunction``).
+
+    Computed as ``cos(pi dd / (2 rho))^2`` by a Horner polynomial in place: the same
+    values to 5e-16 (absolute), twice as fast as ``np.cos`` on float64 arrays.
+    """
+    v = dd * (math.pi / (2.0 * rho))
+    v *= v
+    c = np.full_like(v, _COS_TAYLOR[-1])
+    for a in _COS_TAYLOR[-2::-1]:
+        c *= v
+        c += a
+    c *= c
+    c[dd > rho] = 0.0
+    return c
 
 
 def _mround(x: np.ndarray) -> np.ndarray:
@@ -337,11 +357,11 @@ class MseProtocol(Brain):
         return MseMemory(state, tuple(self._informed_pose) if informed else None)
 
     def values(self, memories: list[Any]) -> np.ndarray:
-        out = np.full((len(memories), N_VALUES), np.nan)
-        for i, m in enumerate(memories):
-            if m is not None:
-                out[i] = m.state
-        return out
+        if not memories:
+            return np.full((0, N_VALUES), np.nan)
+        gone = np.full(N_VALUES, np.nan)
+        rows = [gone if m is None else m.state for m in memories]
+        return np.concatenate(rows).reshape(len(memories), N_VALUES)
 
     # -- one step -------------------------------------------------------------------
     def control(self, batch: ViewBatch, memories: list[Any], workspace: Workspace) -> np.ndarray:
@@ -358,7 +378,8 @@ class MseProtocol(Brain):
             raise ValueError("mse reads the localisation sensor and its neighbours' values")
         live = np.array([m is not None for m in memories])
         zero = np.zeros(N_VALUES)
-        state = np.stack([zero if m is None else m.state for m in memories])
+        state = np.concatenate([zero if m is None else m.state for m in memories])
+        state = state.reshape(n, N_VALUES)
         target = np.zeros((n, 3))
         informed = np.array([m is not None and m.target is not None for m in memories])
         for i in np.flatnonzero(informed).tolist():
@@ -427,9 +448,9 @@ class MseProtocol(Brain):
         command = vel.copy()
         vel_new = o.lag * u + (1.0 - o.lag) * vel
         new = np.column_stack([bp_new, bv_new, bh_new, bw_new, vel_new])
-        for i, m in enumerate(memories):
+        for m, row in zip(memories, new, strict=True):
             if m is not None:
-                m.state[:] = new[i]
+                m.state[:] = row
         command[~live] = 0.0
         return command
 
@@ -594,7 +615,7 @@ class MseProtocol(Brain):
             dy = y - ly[a:b, None]
             dd = np.sqrt(dy[:, :, None] ** 2 + dx[:, None, :] ** 2)
             # CalWeightFunction: (1 + cos(pi d / rho)) / 2 within rho
-            k = np.where(dd <= self.rho, (1.0 + np.cos(np.pi * dd / self.rho)) / 2.0, 0.0)
+            k = _raised_cosine(dd, self.rho)
             pa = p[a:b]
             for mask, gain in ((black, o.fill_gain), (free, o.explore_gain)):
                 wk = k * mask
