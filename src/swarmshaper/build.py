@@ -20,6 +20,7 @@ from swarmshaper.engine.adapters import ADAPTERS
 from swarmshaper.engine.brain import Brain, BrainContext
 from swarmshaper.engine.dynamics import DYNAMICS
 from swarmshaper.engine.faults import FAULTS
+from swarmshaper.engine.filters import make_filter
 from swarmshaper.engine.measure import MEASURES
 from swarmshaper.engine.safety import SAFETY, SafetyContext
 from swarmshaper.engine.sensors import SENSORS
@@ -207,6 +208,9 @@ def build_simulation(
         safety=safety,
         events=sc.events,
         faults=[FAULTS.get(f.name)(f.options) for f in sc.faults],
+        sensing_filter=make_filter(
+            sc.sensing_filter, dynamics.step_period(sc.engine.dt), sc.sensing.noise_std
+        ),
         radius=sc.robot_radius,
         arena=sc.arena,
         sensors=sensors,

@@ -54,6 +54,7 @@ class SensingModel(StrictModel):
     range: Length = 20.0
     noise_std: Gap = 0.0
     extra: list[str] = []
+    filter: dict[str, Any] | None = None
 
 
 class CommsModel(StrictModel):
@@ -210,6 +211,9 @@ class Scenario:
         Team events in time order.
     faults
         The ``[[faults]]`` plug-ins (:mod:`swarmshaper.engine.faults`), in order.
+    sensing_filter
+        ``[sensing] filter`` (:mod:`swarmshaper.engine.filters`), else the
+        protocol's own default (``Brain.sensing_filter``), else None.
     robot_radius
         Body radius of every robot (m).
     initial_points
@@ -248,6 +252,7 @@ class Scenario:
     safety: tuple[PluginSpec, ...] = ()
     events: tuple[TeamEvent, ...] = ()
     faults: tuple[PluginSpec, ...] = ()
+    sensing_filter: PluginSpec | None = None
     robot_radius: float = 0.0
     initial_points: np.ndarray | None = None
     arena: tuple[float, float, float, float] | None = None
@@ -463,6 +468,20 @@ def _faults(m: ScenarioModel, t_max: float) -> tuple[PluginSpec, ...]:
     return tuple(out)
 
 
+def _sensing_filter(m: ScenarioModel, proto_cls: Any) -> PluginSpec | None:
+    """``[sensing] filter`` validated by its plug-in, else the protocol's default."""
+    from swarmshaper.engine.filters import FILTERS
+
+    table = m.sensing.filter
+    if table is None:
+        table = proto_cls.sensing_filter
+    if table is None:
+        return None
+    spec = _plugin_options(FILTERS, table, "kind", "sensing.filter")
+    FILTERS.get(spec.name).check(spec.options)
+    return spec
+
+
 def _check_sizes(m: ScenarioModel, lim: Limits, n: int, n_joins: int, dt: float) -> None:
     """Refuse runs that could never finish or fit, naming the limit and how to raise it."""
     steps = m.stop.t_max / dt
@@ -575,6 +594,7 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
     t_max = m.stop.t_max
     events = _events(m, n, t_max, proto_cls.fixed_team, r.radius)
     faults = _faults(m, t_max)
+    sensing_filter = _sensing_filter(m, proto_cls)
     n_joins = sum(e.size for e in events if isinstance(e, Join))
     _check_sizes(m, lim, n, n_joins, dt)
     arena = None
@@ -633,6 +653,7 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
         safety=safety,
         events=events,
         faults=faults,
+        sensing_filter=sensing_filter,
         robot_radius=float(r.radius),
         initial_points=points,
         arena=arena,

@@ -147,6 +147,9 @@ class Brain(ABC):
     objective: ClassVar[str] = "goal"
     #: extra sensors the brain needs besides the neighbour sensor
     sensors: ClassVar[tuple[str, ...]] = ()
+    #: the ``[sensing] filter`` table the variant runs with when the scenario
+    #: gives none (:mod:`swarmshaper.engine.filters`); None: raw readings
+    sensing_filter: ClassVar[dict[str, Any] | None] = None
     #: safety stages always run after this brain (before the scenario's own)
     default_safety: ClassVar[tuple[str, ...]] = ()
     #: False: the scenario's ``[[safety]]`` stages do not filter this brain's

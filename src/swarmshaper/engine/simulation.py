@@ -42,6 +42,7 @@ from swarmshaper.engine.dynamics import Dynamics
 from swarmshaper.engine.dynamics.single_integrator import SingleIntegrator
 from swarmshaper.engine.events import Join, Leave, TeamEvent
 from swarmshaper.engine.faults import Fault, FaultSetup
+from swarmshaper.engine.filters import SensingFilter
 from swarmshaper.engine.localview import PER_LINK, LocalView, ViewBatch
 from swarmshaper.engine.measure import (
     DEFAULT_MEASURES,
@@ -169,6 +170,10 @@ class Simulation:
     faults
         Fault plug-ins (:mod:`swarmshaper.engine.faults`): links the sensor
         misses, motors that fail.  None: the run is exactly the fault-free run.
+    sensing_filter
+        Every robot's smoothing of its own sensed displacements
+        (:mod:`swarmshaper.engine.filters`), or None: the brains see the raw
+        readings.
     role, radius, headings
         ``(n,)`` role names or codes, body radii (m) and initial headings.
     arena
@@ -223,6 +228,7 @@ class Simulation:
         safety: Sequence[SafetyStage] = (),
         events: Sequence[TeamEvent] = (),
         faults: Sequence[Fault] = (),
+        sensing_filter: SensingFilter | None = None,
         role: Sequence[str | int] | np.ndarray | None = None,
         radius: np.ndarray | float | None = None,
         headings: np.ndarray | None = None,
@@ -249,6 +255,7 @@ class Simulation:
         self.safety = list(safety)
         self.events = sorted(events, key=lambda e: e.t)
         self.faults = list(faults)
+        self.sensing_filter = sensing_filter
         n = self.start.shape[0]
         codes = (
             np.zeros(n, np.int8)
@@ -356,6 +363,8 @@ class Simulation:
         self._start_of: dict[int, np.ndarray] = {}
         self.channel = Channel(self.comms, self.sensing.range)
         self.tracker = None if self.uses_comms else Tracker()
+        if self.sensing_filter is not None:
+            self.sensing_filter.reset()
         for sensor in self._sensors:
             sensor.reset()
         n0 = self.start.shape[0]
@@ -499,6 +508,10 @@ class Simulation:
             ids, held = self.channel.receive(links, w.uid, self._rng_comms, w.version)
         else:
             ids, held = self.tracker.labels(links), np.full(links.n_links, -1, dtype=np.int64)
+        disp = links.displacement
+        if self.sensing_filter is not None:
+            # each robot's own smoothing of its own links (engine/filters.py)
+            disp = self.sensing_filter.apply(w.uid[links.observer], ids, disp, self.t)
         heading = self.dynamics.heading(w.state)
         wheels = self.dynamics.wheels(w.state)
         extra: dict[str, np.ndarray] = {}
@@ -514,7 +527,7 @@ class Simulation:
             uid=w.uid,
             offsets=links.offsets,
             observer=links.observer,
-            displacements=links.displacement,
+            displacements=disp,
             neighbour_ids=ids,
             messages=held,
             own_claims=self._claims,

@@ -486,3 +486,29 @@ class ArbitraryPlusProtocol(_Ch4Base):
         n = batch.n
         count = np.bincount(obs, minlength=n) + 1.0  # the robot itself
         return sum_rows(obs, phi, n) / count[:, None]
+
+
+@PROTOCOLS.register("ch4-arbitrary-filtered")
+class ArbitraryFilteredProtocol(ArbitraryPlusProtocol):
+    """``ch4-arbitrary-plus`` on smoothed readings (ours).
+
+    The same brain, run on what each robot's own alpha-beta tracker makes of
+    its noisy displacement readings
+    (:class:`~swarmshaper.engine.filters.AlphaBetaFilter` with
+    ``acceleration = 11`` m/s^2: the gains 0.0996 and 0.0052 at the fault
+    study's 0.2 m of noise and dt = 0.01 s; ``[sensing] filter`` overrides
+    it).  The one-time fit at the lock is what noise breaks: robots that lock
+    together fit the same configuration only if they see it alike, and
+    independent noise at each end of a link makes them see it differently
+    (docs/RELIABILITY.md).
+
+    What it assumes beyond ``ch4-arbitrary-plus``: a robot keeps, for each
+    neighbour it tracks, an estimate of the displacement and its rate, from
+    its own readings only; and it knows its own sensor's noise
+    (``[sensing] noise_std``, a figure of the sensor's maker), from which the
+    gains follow.  With exact sensing the readings pass through unchanged, so
+    the variant is then ``ch4-arbitrary-plus`` itself.
+    """
+
+    name = "ch4-arbitrary-filtered"
+    sensing_filter = {"kind": "alpha-beta", "acceleration": 11.0}
