@@ -203,12 +203,13 @@ def _raised_cosine(dd: np.ndarray, rho: float) -> np.ndarray:
     """
     v = dd * (math.pi / (2.0 * rho))
     v *= v
-    c = np.full_like(v, _COS_TAYLOR[-1])
-    for a in _COS_TAYLOR[-2::-1]:
+    c = v * _COS_TAYLOR[-1]
+    c += _COS_TAYLOR[-2]
+    for a in _COS_TAYLOR[-3::-1]:
         c *= v
         c += a
     c *= c
-    c[dd > rho] = 0.0
+    c *= dd <= rho
     return c
 
 
