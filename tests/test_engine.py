@@ -96,7 +96,7 @@ def _metrics_without_wall(m):
 
 
 def _scenario_for(protocol: str, seed: int):
-    example = {
+    example = {"region-growth": "ch3-region-growth.toml"}.get(protocol) or {
         "corners": "ch5-leaders.toml",
         "goal": "follow-waypoints.toml",
         "region": "mse-region.toml",

@@ -369,6 +369,11 @@ def _case(protocol: str, schedule: str | None = None) -> tuple[Scenario, np.ndar
         )
     elif protocol == "ch6-path-follower":
         sc = _example("follow-waypoints.toml", sensing={"range": 2.5})
+    elif protocol == "region-growth":
+        # the region's lattice growth: a strip several sensing ranges long, point
+        # robots; the seed (robot 0) is at its west end, the robot the test pushes
+        sc = _example("ch3-region-growth.toml", robots={"count": 14, "radius": 0.0})
+        start = _strip(14, 5.0 * sc.sensing.range, 3.0, 2)
     elif cls.objective == "region":
         # mean-shift exploration: a strip of robots several sensing ranges long
         sc = _example("mse-region.toml", robots={"count": 14})

@@ -137,6 +137,8 @@ OBJECTIVE_TABLES = ("formation", "leaders", "avoidance")
 class ScenarioModel(StrictModel):
     name: str = "scenario"
     protocol: str
+    #: the task, when it is not the protocol's own kind (an objective that offers it)
+    objective: str | None = None
     seed: int = Field(0, ge=0, lt=2**63)
     activation_probability: float | None = Field(None, gt=0, le=1)
     sensing: SensingModel = SensingModel()
@@ -314,6 +316,25 @@ def _protocol_options(m: ScenarioModel, proto_cls: Any) -> Any:
             )
         opts["activation_probability"] = m.activation_probability
     return validate_options(proto_cls.Options, opts, "protocol_options")
+
+
+def _objective_class(kind: str | None, protocol: str, needs: str) -> Any:
+    """The objective class of a run: the protocol's own kind (``needs``), or the
+    file's ``objective`` when that kind offers what the protocol needs."""
+    if kind is None or kind == needs:
+        return OBJECTIVES.get(needs)
+    try:
+        cls = OBJECTIVES.get(kind)
+    except InputError as e:
+        raise InputError("objective", e.problem) from None
+    if needs not in cls.offers:
+        offered = f" (it offers {', '.join(cls.offers)})" if cls.offers else ""
+        raise InputError(
+            "objective",
+            f"protocol '{protocol}' serves a {needs} objective; a {kind} objective "
+            f"cannot give it one{offered}",
+        )
+    return cls
 
 
 def _dynamics(m: ScenarioModel, proto_cls: Any) -> tuple[PluginSpec, PluginSpec | None]:
@@ -547,7 +568,7 @@ def _resolve(data: dict[str, Any], base: Path, file: str | None) -> Scenario:
             f"{n_robots} robots exceed the limit of {lim.max_robots} (raise [limits] max_robots)",
         )
     # the protocol's objective validates its own tables; another kind's are refused
-    obj_cls = OBJECTIVES.get(proto_cls.objective)
+    obj_cls = _objective_class(m.objective, m.protocol, proto_cls.objective)
     for table in OBJECTIVE_TABLES:
         if getattr(m, table) is not None and table not in obj_cls.tables:
             raise InputError(table, f"protocol '{m.protocol}' has no {table}")

@@ -36,6 +36,7 @@ from swarmshaper.measures.control import ControlEdgeMeasure, ControlMeasure
 from swarmshaper.measures.lattice import LatticeMeasure, RecoveryMeasure
 from swarmshaper.measures.leader_follower import LeaderFollowerMeasure
 from swarmshaper.measures.region import RegionMeasure
+from swarmshaper.measures.region_team import TeamRegionMeasure  # noqa: F401
 
 __all__ = [
     "AssignmentMeasure",

@@ -119,9 +119,15 @@ class Objective:
     keys
         The keys its :meth:`metrics` adds to a run's summary (``converged``
         and ``outcome`` are every run's).
+    offers
+        Other kinds it can also serve: a scenario names it (``objective =
+        "<kind>"``) for a protocol whose ``Brain.objective`` is one of these,
+        and its :meth:`resolve` hands that protocol the facts it reads (a
+        ``region`` offers a ``map``: n points sampled in the shape).
     """
 
     kind: ClassVar[str] = ""
+    offers: ClassVar[tuple[str, ...]] = ()
     tables: ClassVar[tuple[str, ...]] = ()
     measures: ClassVar[tuple[str, ...]] = ()
     late_measures: ClassVar[tuple[str, ...]] = ()

@@ -159,6 +159,8 @@ class RegionObjective(Objective):
     tables: ClassVar[tuple[str, ...]] = ("formation",)
     Table: ClassVar[type[StrictModel]] = RegionTable
     measures: ClassVar[tuple[str, ...]] = ("region",)
+    #: a protocol that needs a map gets n points sampled in the shape (objectives/region_team.py)
+    offers: ClassVar[tuple[str, ...]] = ("map",)
     keys: ClassVar[tuple[str, ...]] = (
         "coverage_rate",
         "entering_rate",
@@ -171,6 +173,13 @@ class RegionObjective(Objective):
         "path_ratio",
         "reference_method",
         "region_series",
+        # robots that do not know where they are: the frame the team built the shape in
+        "region_frame",
+        "region_offset",
+        # a map protocol's own claims on the sampled points
+        "one_to_one",
+        "formation_error",
+        "remaps",
     )
 
     region: Region
@@ -214,9 +223,15 @@ class RegionObjective(Objective):
         ys = (i0 - np.array([-0.5, rows - 0.5])) * cell
         box = region.to_world(np.array([[x, y] for x in xs for y in ys]))
         check_coords(box, "formation.origin" if f.cell == "auto" else "formation.cell")
-        return cls(
+        placed = cls(
             region=region, avoid_range=float(f.avoid_range), negotiate=f.negotiate, image=path.name
         )
+        if "localisation" in inp.protocol_cls.sensors:
+            return placed
+        # robots that do not know where they are build the shape where they stand
+        from swarmshaper.objectives.region_team import TeamRegionObjective
+
+        return TeamRegionObjective.of(placed, inp)
 
     @property
     def brain_facts(self) -> RegionFacts:
@@ -248,13 +263,11 @@ class RegionObjective(Objective):
 
     # -- the result ---------------------------------------------------------------------
     def metrics(self, scenario: Any, sim: Any, out: Any, summary: dict[str, Any]) -> dict[str, Any]:
-        from swarmshaper.protocols.reference import placed_reference
-
         x = out.extra
         final = x["final_positions"]
         start = x["start_positions"]
         n = final.shape[0]
-        r = self.region
+        r = self.judged_at(final)
         # the final state itself (the measure last saw the positions before the last move)
         enter = entering_rate(r, final)
         cover = coverage_rate(r, final, self.avoid_range)
@@ -269,8 +282,8 @@ class RegionObjective(Objective):
         else:
             outcome = "not-entered"
         ref = ratio = method = None
-        if 0 < n <= r.n_inside:
-            reference = placed_reference(start, r.sample(n))
+        reference = self.reference(start) if 0 < n <= r.n_inside else None
+        if reference is not None:
             ref, method = float(reference.total_length), reference.method
             total = float(x["path_lengths"].sum())
             ratio = total / ref if ref > 0 else None
@@ -289,6 +302,19 @@ class RegionObjective(Objective):
             "reference_method": method,
             "region_series": summary.get("region_series"),
         }
+
+    def judged_at(self, positions: np.ndarray) -> Region:
+        """The region as the run is judged with the robots at ``positions``: at its
+        given pose (robots that know where they are place it there)."""
+        return self.region
+
+    def reference(self, start: np.ndarray) -> Any:
+        """The centralised reference of the team starting at ``start`` (``(n, 2)``):
+        least travel to ``n`` points sampled in the region at its pose, no
+        translation (``placed_reference``), or None."""
+        from swarmshaper.protocols.reference import placed_reference
+
+        return placed_reference(start, self.region.sample(start.shape[0]))
 
     def summary_line(self, m: dict[str, Any]) -> str:
         collisions = m.get("collision_steps")

@@ -11,6 +11,7 @@ from swarmshaper.protocols import (  # noqa: F401
     ch5_leaders,
     ch6_follow,
     mse,
+    region_growth,
 )
 from swarmshaper.protocols.base import (
     PROTOCOLS,
