@@ -21,7 +21,7 @@ from swarmshaper.errors import InputError
 from swarmshaper.formations.region import Region, load_grey
 from swarmshaper.measures.region_team import team_frame
 from swarmshaper.protocols.reference import centralised_reference
-from swarmshaper.protocols.region_growth import growth_spacing
+from swarmshaper.protocols.region_growth import growth_lattice
 from swarmshaper.runner import result_of, run
 from swarmshaper.scenario import scenario_from_dict
 
@@ -198,19 +198,30 @@ def test_the_team_frame_by_hand(shape_dir):
 # -- the region's lattice growth ----------------------------------------------------------
 
 
-def test_the_growth_spacing_is_the_largest_with_a_site_for_every_robot(shape_dir):
+def _sites(region, seed, spacing):
+    """How many lattice sites ``seed + spacing k`` are on inside cells, by brute force
+    over a wide block of ``k`` (whether they are joined to the seed aside)."""
+    k = np.stack(np.meshgrid(np.arange(-40, 41), np.arange(-40, 41)), -1).reshape(-1, 2)
+    return int(region.inside_at(seed + spacing * k).sum())
+
+
+def test_the_growth_lattice_has_a_site_for_every_robot_and_few_to_spare(shape_dir):
     region = _region(shape_dir)
     anchor = region.sample(1)[0]
-    s = growth_spacing(region, anchor, 1.5)
-
-    def sites(spacing):  # by brute force over a wide block of lattice coordinates
-        k = np.stack(np.meshgrid(np.arange(-40, 41), np.arange(-40, 41)), -1).reshape(-1, 2)
-        return int(region.inside_at(anchor + spacing * k).sum())
-
+    s, seed = growth_lattice(region, anchor, 1.5)
     # under cell = "auto" the region is sized for the team itself: n_s = N
-    assert sites(s) >= N
-    first = region.cell * math.sqrt(region.n_inside / N)
-    assert s == pytest.approx(first) or sites(s / 0.99) < N
+    s0 = region.cell * math.sqrt(region.n_inside / N)
+    assert 0.9 * s0 - 1e-12 <= s <= 1.05 * s0 + 1e-12
+    phase = (seed - anchor) / s
+    assert all(min(abs(f - q) for q in (0, 0.25, 0.5, 0.75)) < 1e-9 for f in phase)
+    assert region.inside_at(seed[None])[0]
+    # no lattice of the scan (seed on the anchor) with sites enough has fewer to spare
+    # (the L is in one piece at this spacing, so every inside site is reachable)
+    best = _sites(region, seed, s)
+    assert best >= N
+    for j in range(31):
+        count = _sites(region, anchor, s0 * (1.05 - 0.005 * j))
+        assert count < N or count >= best
 
 
 @pytest.mark.parametrize("heading", [0.0, 0.4])
@@ -222,8 +233,7 @@ def test_the_growth_fills_the_shape_with_a_lattice_inside_it(heading, shape_dir)
     assert m["t_enter"] is not None and m["t_cover"] is not None
     # every robot on a lattice site of the seed's, inside the shape
     region = _region(shape_dir)
-    anchor = region.sample(1)[0]
-    s = growth_spacing(region, anchor, 1.5)
+    s, seed = growth_lattice(region, region.sample(1)[0], 1.5)
     x = out.extra["final_positions"]
     c, sn = math.cos(heading), math.sin(heading)
     rel = x - x[0]  # robot 0 is the seed
@@ -231,7 +241,7 @@ def test_the_growth_fills_the_shape_with_a_lattice_inside_it(heading, shape_dir)
     k = np.rint(local / s)
     np.testing.assert_allclose(local, s * k, atol=1e-6)
     assert len({tuple(r) for r in k.astype(int)}) == N
-    assert region.inside_at(anchor + s * k).all()
+    assert region.inside_at(seed + s * k).all()
     assert m["distance_variance"] == pytest.approx(0.0, abs=1e-9)
     # the region is built where the seed stands: the frame follows the team
     assert np.hypot(*m["region_offset"]) > 0.5

@@ -13,9 +13,11 @@ What a robot knows
   the cell size, the avoidance range and the shape's heading, i.e. the shape
   in the team's shared frame, as a Chapter 2 robot knows its map D.  It never
   reads the region's origin: where the shape lies is fixed by the seed, which
-  stands on the shape's *anchor cell* (the inside cell nearest the inside
-  cells' centroid: the first point of the region's farthest-point sampling,
-  :meth:`~swarmshaper.formations.region.Region.sample`).
+  stands on the lattice's site ``k = 0`` (the *seed site*: the shape's anchor
+  cell, the inside cell nearest the inside cells' centroid, i.e. the first
+  point of the region's farthest-point sampling,
+  :meth:`~swarmshaper.formations.region.Region.sample`, moved by a fraction
+  of the spacing chosen with it, below).
 * Its own sensed displacements to the neighbours within R, its own last
   step (odometry) and its own memory.
 * What its neighbours broadcast over the channel (range, loss and delay as
@@ -26,17 +28,25 @@ What a robot knows
 
 The lattice
 -----------
-Sites are ``anchor + s k``, ``k`` in Z^2, in the shape's frame (axes along its
-heading).  The spacing ``s`` (``spacing = "auto"``) comes from the region's
-cell: ``n_s = round((4 / pi) N c^2 / r_avoid^2)`` is the team the region is
-sized for (MSE's cell rule ``c = sqrt((pi/4) n / N) r_avoid`` solved for n:
-the team size itself under ``cell = "auto"``), and ``s`` is the largest
-spacing, from ``c sqrt(N / n_s)`` (one site per ``N / n_s`` cells) down in
-steps of 1 %, whose lattice through the anchor has at least ``n_s`` sites
-inside the shape (a site is inside when its cell, the nearest cell centre,
-has grey 0).  So under ``cell = "auto"`` every robot has a site, and the
-surplus sites, where the front stops, are few.  ``spacing = 1.2`` sets it in
-metres.
+Sites are ``p0 + s k``, ``k`` in Z^2, in the shape's frame (axes along its
+heading), ``p0`` the seed site.  The spacing ``s`` (``spacing = "auto"``)
+comes from the region's cell: ``n_s = round((4 / pi) N c^2 / r_avoid^2)`` is
+the team the region is sized for (MSE's cell rule ``c = sqrt((pi/4) n / N)
+r_avoid`` solved for n: the team size itself under ``cell = "auto"``), and the
+spacing is sought around ``s0 = c sqrt(N / n_s)``, one site per ``N / n_s``
+cells: from ``1.05 s0`` down to ``0.9 s0`` in steps of ``0.005 s0``, each with
+the seed site at the anchor cell's centre plus ``s (a, b)``, ``a, b`` in {0,
+1/4, 1/2, 3/4} (an inside point).  A site is *inside* when its cell (the
+nearest cell centre) has grey 0 and it is joined to the seed site through
+inside sites across sides or corners (so that the front reaches it).  Of the
+lattices with at least ``n_s`` inside sites, the one with the fewest surplus
+sites (which the front never fills) is taken, then the one whose sites cover
+most of the shape (MSE's coverage M1 of robots on every site), then the seed
+site nearest the anchor, then the largest spacing (:func:`growth_lattice`).
+So under ``cell = "auto"`` every robot has a site and few, often no, sites
+stay empty.  ``spacing = 1.2`` sets the spacing in metres, the seed site on
+the anchor cell's centre.  Every robot computes the same lattice from what
+it stores, before the run.
 
 What a robot does
 -----------------
@@ -49,10 +59,10 @@ What a robot does
   ``e_j`` (a relayed beacon: one hop a step), else its own estimate, kept up
   by its own steps.
 * A free robot that hears settled robots reads the lattice from them.  Its
-  candidate sites are the four lattice neighbours of the settled robots it
-  hears that none of them holds, that are *inside the shape* and within
-  ``R - margin``.  It gives a site up to any neighbour not heard settled that
-  is nearer to it (equal distances: a fixed order of the two displacements,
+  candidate sites are the eight lattice neighbours (sides and corners) of
+  the settled robots it hears that none of them holds, that are *inside*
+  (above) and within ``R - margin``.  It gives a site up to any neighbour
+  not heard settled that is nearer to it (equal distances: a fixed order of the two displacements,
   which both robots compute alike), takes the nearest site left and moves to
   it at ``speed``; on arrival it settles with that site's ``k``.
 * Every free robot records the sites it hears held (its memory: one bit an
@@ -68,8 +78,11 @@ What a robot does
   front), turned by the golden angle whenever the line would leave the
   shape, so that it reaches the part of the front that still has free
   sites; outside the shape it heads for the settled robots it hears.
-* A free robot that hears no settled robot heads for the seed's site, when
-  it has an estimate of it, and otherwise stands still.
+* A free robot that hears no settled robot goes on to the site it last
+  headed for (it keeps that displacement by its own steps: a line from one
+  arm of a shape to another may cross a gap where it hears nobody), else
+  heads for the seed's site when it has an estimate of it, and otherwise
+  stands still.
 * With bodies, a free robot gives way: the part of its command that
   approaches a neighbour nearer than ``2 radius + clearance_margin`` is
   turned to the left of that neighbour (so two robots that meet both turn
@@ -87,7 +100,7 @@ Assumptions beyond its source (``ch3-scalable-seeded``)
    self-assembly (Rubenstein, Cornejo and Nagpal, Science 2014) with exact
    sensed displacements in place of trilateration.
 2. Every robot stores the shape, its cell size and its heading in the shared
-   frame; the seed stands on the anchor cell, so the region is built where
+   frame; the seed stands on the seed site, so the region is built where
    the seed stands, not at the scenario's origin (``region_offset`` says how
    far from it).
 3. Robots know their own last step (odometry) to keep their estimate of the
@@ -108,6 +121,7 @@ from typing import Annotated, Any
 
 import numpy as np
 from pydantic import Field, PlainValidator
+from scipy import ndimage
 
 from swarmshaper.engine.brain import Brain, BrainContext, Workspace
 from swarmshaper.engine.localview import LocalView, ViewBatch
@@ -118,7 +132,7 @@ from swarmshaper.protocols.base import PROTOCOLS
 from swarmshaper.protocols.ch3_seeded import _expand
 from swarmshaper.protocols.controllers import sum_rows
 
-__all__ = ["GrowthMemory", "RegionGrowthOptions", "RegionGrowthProtocol", "growth_spacing"]
+__all__ = ["GrowthMemory", "RegionGrowthOptions", "RegionGrowthProtocol", "growth_lattice"]
 
 _GOLDEN = 0.6180339887498949
 #: (m) a site this near is reached: the robot settles
@@ -126,10 +140,13 @@ _ARRIVED = 1e-9
 _KBITS = 21  # bits per lattice coordinate in the site keys
 #: how many of the nearest inside sites a robot with no site to take looks at
 _AIM_SITES = 24
-#: the four lattice neighbours of a site
-_UPSILON = np.array([[1, 0], [0, 1], [-1, 0], [0, -1]], dtype=np.int64)
+#: the eight lattice neighbours of a site (the front grows across diagonals too, so
+#: that a shape's narrow parts, joined to the rest only corner to corner, fill)
+_UPSILON = np.array(
+    [[1, 0], [1, 1], [0, 1], [-1, 1], [-1, 0], [-1, -1], [0, -1], [1, -1]], dtype=np.int64
+)
 #: memory layout (one float64 row a robot)
-_SETTLED, _K, _STEP, _SEED, _WANDER, _WIDTH = 0, 1, 3, 5, 7, 9
+_SETTLED, _K, _STEP, _SEED, _WANDER, _AIM, _WIDTH = 0, 1, 3, 5, 7, 9, 11
 
 
 def _key(g: np.ndarray, k: np.ndarray) -> np.ndarray:
@@ -208,7 +225,8 @@ class RegionGrowthOptions(StrictModel):
 
 def _inside_sites(shape: Region, anchor: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray]:
     """The lattice ``anchor + s k`` in the shape's own frame (``shape`` at pose 0):
-    ``(table, low)``, ``table[k - low]`` True where site ``k`` is inside."""
+    ``(table, low)``, ``table[k - low]`` True where site ``k`` is inside the shape
+    and joined to the anchor's site through inside sites (8-neighbours)."""
     rows, cols = shape.shape
     i0, j0 = shape.centre
     c = shape.cell
@@ -220,32 +238,92 @@ def _inside_sites(shape: Region, anchor: np.ndarray, s: float) -> tuple[np.ndarr
         np.arange(klo[0], khi[0] + 1), np.arange(klo[1], khi[1] + 1), indexing="ij"
     )
     pts = anchor + s * np.column_stack([kx.ravel(), ky.ravel()])
-    return shape.inside_at(pts).reshape(kx.shape), klo
+    inside = shape.inside_at(pts).reshape(kx.shape)
+    # only the sites the front can reach: those joined to the anchor's (k = 0) through
+    # inside sites, across sides and corners
+    labels, _ = ndimage.label(inside, structure=np.ones((3, 3), dtype=bool))
+    return labels == labels[-klo[0], -klo[1]], klo
 
 
-def growth_spacing(shape: Region, anchor: np.ndarray, avoid_range: float) -> float:
-    """The ``"auto"`` spacing (module docstring) of a shape at pose 0 with its anchor
-    cell centre ``anchor``: the largest spacing, from ``c sqrt(N / n_s)`` down in
-    steps of 1 %, with at least ``n_s`` inside sites."""
+def _covered(shape: Region, points: np.ndarray, avoid_range: float) -> float:
+    """The fraction of the inside cells within ``floor(avoid_range / c)`` cells
+    (Chebyshev) of a point's cell: MSE's coverage rate M1 of robots at ``points``
+    (shape frame), which the sites aim at."""
+    row, col, ok = shape.cells(points)
+    k = math.floor(avoid_range / shape.cell)
+    rows, cols = shape.shape
+    marked = np.zeros((rows + 2 * k + 1, cols + 2 * k + 1), dtype=np.int64)
+    np.add.at(marked, (row[ok], col[ok]), 1)
+    # a window sum per cell by a summed-area table of the points' cells
+    sat = np.pad(marked.cumsum(0).cumsum(1), ((1, 0), (1, 0)))
+    i = np.arange(rows)[:, None]
+    j = np.arange(cols)[None, :]
+    lo_i, hi_i = np.clip(i - k, 0, None), np.clip(i + k + 1, None, rows)
+    lo_j, hi_j = np.clip(j - k, 0, None), np.clip(j + k + 1, None, cols)
+    window = sat[hi_i, hi_j] - sat[lo_i, hi_j] - sat[hi_i, lo_j] + sat[lo_i, lo_j]
+    return float(np.count_nonzero((window > 0) & shape.inside)) / shape.n_inside
+
+
+#: the seed's place in the anchor cell's neighbourhood, in fractions of the spacing
+_PHASES = (0.0, 0.25, 0.5, 0.75)
+
+
+def growth_lattice(
+    shape: Region, anchor: np.ndarray, avoid_range: float
+) -> tuple[float, np.ndarray]:
+    """The ``"auto"`` lattice (module docstring) of a shape at pose 0 whose anchor
+    cell centre is ``anchor``: ``(spacing, seed_site)``, the seed's site in the
+    shape's frame.
+
+    Of the spacings ``s0 (1.05 - 0.005 j)``, ``j = 0 .. 30``, ``s0 = c sqrt(N /
+    n_s)``, and the seed's sites ``anchor + s (a, b)``, ``a, b`` in
+    :data:`_PHASES`, inside the shape, those whose lattice has at least ``n_s``
+    sites the front can reach; of those, the fewest sites beyond ``n_s``
+    (sites the front never fills), then the best coverage of the shape by the
+    sites (MSE's M1), then the seed nearest the anchor, then the largest
+    spacing.  When none has ``n_s`` sites: the largest spacing below them, in
+    steps of 1 %, that has, with the seed on the anchor.
+    """
     N, c = shape.n_inside, shape.cell
     n_s = max(1, round((4.0 / math.pi) * N * c * c / (avoid_range * avoid_range)))
-    s = c * math.sqrt(N / n_s)
+    s0 = c * math.sqrt(N / n_s)
+    best: tuple | None = None
+    for j in range(31):
+        s = s0 * (1.05 - 0.005 * j)
+        for fx in _PHASES:
+            for fy in _PHASES:
+                seed = anchor + s * np.array([fx, fy])
+                if not shape.inside_at(seed[None])[0]:
+                    continue
+                table, klo = _inside_sites(shape, seed, s)
+                count = int(table.sum())
+                if count < n_s:
+                    continue
+                sites = seed + s * (np.argwhere(table) + klo)
+                cover = _covered(shape, sites, avoid_range)
+                key = (-(count - n_s), cover, -(fx * fx + fy * fy), s)
+                if best is None or key > best[0]:
+                    best = (key, s, seed)
+    if best is not None:
+        return best[1], best[2]
+    s = s0 * 0.9
     for _ in range(1000):
-        table, _ = _inside_sites(shape, anchor, s)
-        if int(table.sum()) >= n_s:
-            return s
         s *= 0.99
-    return s  # not reached: at a spacing below half a cell every inside cell has a site
+        if int(_inside_sites(shape, anchor, s)[0].sum()) >= n_s:
+            return s, anchor
+    return s, anchor  # not reached: below half a cell every inside cell has a site
 
 
 class GrowthMemory:
-    """One robot's memory: a ``(9,)`` float row.
+    """One robot's memory: a ``(11,)`` float row.
 
     ``[0]`` settled (0/1); ``[1:3]`` its site's lattice coordinates (NaN while
     free); ``[3:5]`` its own last step (m); ``[5:7]`` its estimate of the
     displacement to the seed's site after its last step (NaN: none yet);
-    ``[7:9]`` the direction it walks in while it has no site (NaN: none).
-    ``[1:3]`` and ``[5:7]`` are what it broadcasts.  Besides the row, the
+    ``[7:9]`` the direction it walks in while it has no site (NaN: none);
+    ``[9:11]`` the displacement to the site it last headed for with no site to
+    take, after its last step (NaN: none).  ``[1:3]`` and ``[5:7]`` are what
+    it broadcasts.  Besides the row, the
     sites it has heard held (:meth:`seen_held`).
     """
 
@@ -309,18 +387,17 @@ class RegionGrowthProtocol(Brain):
         shape = facts.region((0.0, 0.0, 0.0))
         self.shape = shape
         self.anchor = shape.sample(1)[0]
-        self.s = (
-            growth_spacing(shape, self.anchor, float(facts.avoid_range))
-            if o.spacing == "auto"
-            else float(o.spacing)
-        )
+        if o.spacing == "auto":
+            self.s, self.seed_site = growth_lattice(shape, self.anchor, float(facts.avoid_range))
+        else:
+            self.s, self.seed_site = float(o.spacing), self.anchor
         self.clearance = 2.0 * float(context.radius) + float(o.clearance_margin)
         if context.radius <= 0.0:
             self.clearance = 0.0  # points: nothing to keep apart
         self.cos_h, self.sin_h = math.cos(heading), math.sin(heading)
         rot = np.array([[self.cos_h, -self.sin_h], [self.sin_h, self.cos_h]])
         self.G = self.s * rot  # site vector (shared frame) = G @ k
-        self.table, self.klo = _inside_sites(shape, self.anchor, self.s)
+        self.table, self.klo = _inside_sites(shape, self.seed_site, self.s)
         self.site_k = np.argwhere(self.table) + self.klo  # the inside sites, row-major
         self.site_index = np.full(self.table.shape, -1, dtype=np.int64)
         self.site_index[self.table] = np.arange(self.site_k.shape[0])
@@ -396,6 +473,7 @@ class RegionGrowthProtocol(Brain):
         settled = state[:, _SETTLED] > 0.5
         own_e = state[:, _SEED : _SEED + 2]
         wander = state[:, _WANDER : _WANDER + 2].copy()
+        last_aim = state[:, _AIM : _AIM + 2]
         obs, d = batch.observer, batch.displacements
         free = ~settled
         known = np.isfinite(heard[:, 0])  # a neighbour heard settled, with its k
@@ -491,8 +569,14 @@ class RegionGrowthProtocol(Brain):
             self._walk(np.flatnonzero(walk), seed_at, toward, wander, cmd, batch.uid)
         wander[~walk] = np.nan
 
-        # -- rows that hear no settled robot: head for the seed's site, if known ----
-        head = free & ~seeking & np.isfinite(seed_at[:, 0])
+        # -- rows that hear no settled robot: on to the site they last headed for
+        # (a line across a gap of the shape), else to the seed's site, if known ----
+        resume = free & ~seeking & np.isfinite(last_aim[:, 0])
+        rn = np.hypot(last_aim[:, 0], last_aim[:, 1])
+        resume &= rn > v * tau
+        aim[resume] = last_aim[resume]
+        cmd[resume] = v * last_aim[resume] / rn[resume, None]
+        head = free & ~seeking & ~resume & np.isfinite(seed_at[:, 0])
         hn = np.hypot(seed_at[head, 0], seed_at[head, 1])
         cmd[head] = v * seed_at[head] / np.maximum(hn, 1e-12)[:, None]
 
@@ -507,6 +591,7 @@ class RegionGrowthProtocol(Brain):
         new[:, _STEP : _STEP + 2] = tau * cmd
         new[:, _SEED : _SEED + 2] = seed_at - tau * cmd  # kept after this step's move
         new[:, _WANDER : _WANDER + 2] = wander
+        new[:, _AIM : _AIM + 2] = aim - tau * cmd
         for m, r in zip(memories, new, strict=True):
             if m is not None:
                 m.row = r
@@ -577,7 +662,7 @@ class RegionGrowthProtocol(Brain):
         """Commands (into ``cmd``) and walking directions (into ``wander``) of the
         free ``rows`` that hear settled robots but have no site (module docstring)."""
         v = float(self.options.speed)
-        here = self.anchor - self._to_shape(seed_at[rows])  # own place in the shape
+        here = self.seed_site - self._to_shape(seed_at[rows])  # own place in the shape
         in_shape = self._in_shape(here)
         # outside the shape: towards the settled robots heard
         out_rows = rows[~in_shape]
