@@ -86,7 +86,8 @@ What a robot does
 * With bodies, a free robot gives way: the part of its command that
   approaches a neighbour nearer than ``2 radius + clearance_margin`` is
   turned to the left of that neighbour (so two robots that meet both turn
-  left and pass); the last step onto a site is not deflected.
+  left and pass), and a robot squeezed between two moves away from both; the
+  last step onto a site is not deflected.
 
 Assumptions beyond its source (``ch3-scalable-seeded``)
 -------------------------------------------------------
@@ -639,7 +640,9 @@ class RegionGrowthProtocol(Brain):
         """Remove from the commands of ``rows`` (a mask) the part that approaches a
         neighbour nearer than the clearance, and turn it to the left of that
         neighbour instead (the same side for both of two robots that meet, so they
-        pass); settled robots never move for it."""
+        pass); a robot whose command still approaches one of them (squeezed
+        between two) moves away from all of them instead, each weighted by its
+        overlap.  Settled robots never move for it."""
         obs, d = batch.observer, batch.displacements
         r = np.hypot(d[:, 0], d[:, 1])
         close = np.flatnonzero(rows[obs] & (r < self.clearance) & (r > 0.0))
@@ -649,6 +652,20 @@ class RegionGrowthProtocol(Brain):
             a = float(cmd[i] @ u)
             if a > 0.0:
                 cmd[i] += a * (np.array([-u[1], u[0]]) - u)
+        if close.size == 0:
+            return
+        # turning from one neighbour towards another (a robot squeezed between two):
+        # away from all of the close ones instead, each by its overlap
+        u = d[close] / r[close, None]
+        ahead = np.einsum("ij,ij->i", cmd[obs[close]], u) > 1e-12
+        pinched = np.unique(obs[close[ahead]])
+        if pinched.size:
+            push = sum_rows(
+                obs[close], -u * (1.0 - r[close] / self.clearance)[:, None], cmd.shape[0]
+            )
+            pn = np.hypot(push[pinched, 0], push[pinched, 1])
+            v = float(self.options.speed)
+            cmd[pinched] = v * push[pinched] / np.maximum(pn, 1e-12)[:, None]
 
     def _walk(
         self,
