@@ -62,27 +62,25 @@ What a robot does
   candidate sites are the eight lattice neighbours (sides and corners) of
   the settled robots it hears that none of them holds, that are *inside*
   (above) and within ``R - margin``.  It gives a site up to any neighbour
-  not heard settled that is nearer to it (equal distances: a fixed order of the two displacements,
-  which both robots compute alike), takes the nearest site left and moves to
-  it at ``speed``; on arrival it settles with that site's ``k``.
+  not heard settled that is nearer to it (equal distances: a fixed order of
+  the two displacements, which both robots compute alike), takes the
+  nearest site left and moves to it at ``speed``; on arrival it settles
+  with that site's ``k``.
 * Every free robot records the sites it hears held (its memory: one bit an
-  inside site; settled robots never leave).  One that hears settled robots
-  but has no site to take heads for the nearest inside site it has not
-  recorded held (of the 24 nearest, the nearest no rival is nearer to):
-  within its range such a site is free, beyond it its state is unknown
-  until the robot comes near.  The record only grows, so the robot does not
-  go back and forth between sites it cannot see.
-  When all of those are held it walks inside the shape (it knows where it
-  is in the shape from the seed's site): on a
-  straight line (first away from the settled robots it hears, towards the
-  front), turned by the golden angle whenever the line would leave the
-  shape, so that it reaches the part of the front that still has free
-  sites; outside the shape it heads for the settled robots it hears.
-* A free robot that hears no settled robot goes on to the site it last
-  headed for (it keeps that displacement by its own steps: a line from one
-  arm of a shape to another may cross a gap where it hears nobody), else
-  heads for the seed's site when it has an estimate of it, and otherwise
-  stands still.
+  inside site; settled robots never leave).  One with no site to take that
+  knows where the seed's site is heads for the nearest inside site it has
+  not recorded held (of the 24 nearest, the nearest no rival is nearer to)
+  and waits there until the front comes by: within its range such a site
+  is free, beyond it its state is unknown until the robot comes near.  The
+  record only grows, so the robot does not go back and forth between sites
+  it cannot see, and the team spreads over the shape ahead of the front.
+* When every such site is recorded held, a robot that hears settled robots
+  walks inside the shape (it knows where it is in the shape from the seed's
+  site): on a straight line (first away from the settled robots it hears,
+  towards the front), turned by the golden angle whenever the line would
+  leave the shape; outside the shape it heads for the settled robots it
+  hears.  One that hears none heads for the seed's site.  A robot that
+  knows nothing of the seed's site yet stands still.
 * With bodies, a free robot gives way: the part of its command that
   approaches a neighbour nearer than ``2 radius + clearance_margin`` is
   turned to the left of that neighbour (so two robots that meet both turn
@@ -147,7 +145,7 @@ _UPSILON = np.array(
     [[1, 0], [1, 1], [0, 1], [-1, 1], [-1, 0], [-1, -1], [0, -1], [1, -1]], dtype=np.int64
 )
 #: memory layout (one float64 row a robot)
-_SETTLED, _K, _STEP, _SEED, _WANDER, _AIM, _WIDTH = 0, 1, 3, 5, 7, 9, 11
+_SETTLED, _K, _STEP, _SEED, _WANDER, _WIDTH = 0, 1, 3, 5, 7, 9
 
 
 def _key(g: np.ndarray, k: np.ndarray) -> np.ndarray:
@@ -316,15 +314,13 @@ def growth_lattice(
 
 
 class GrowthMemory:
-    """One robot's memory: a ``(11,)`` float row.
+    """One robot's memory: a ``(9,)`` float row.
 
     ``[0]`` settled (0/1); ``[1:3]`` its site's lattice coordinates (NaN while
     free); ``[3:5]`` its own last step (m); ``[5:7]`` its estimate of the
     displacement to the seed's site after its last step (NaN: none yet);
-    ``[7:9]`` the direction it walks in while it has no site (NaN: none);
-    ``[9:11]`` the displacement to the site it last headed for with no site to
-    take, after its last step (NaN: none).  ``[1:3]`` and ``[5:7]`` are what
-    it broadcasts.  Besides the row, the
+    ``[7:9]`` the direction it walks in while it has no site (NaN: none).
+    ``[1:3]`` and ``[5:7]`` are what it broadcasts.  Besides the row, the
     sites it has heard held (:meth:`seen_held`).
     """
 
@@ -474,7 +470,6 @@ class RegionGrowthProtocol(Brain):
         settled = state[:, _SETTLED] > 0.5
         own_e = state[:, _SEED : _SEED + 2]
         wander = state[:, _WANDER : _WANDER + 2].copy()
-        last_aim = state[:, _AIM : _AIM + 2]
         obs, d = batch.observer, batch.displacements
         free = ~settled
         known = np.isfinite(heard[:, 0])  # a neighbour heard settled, with its k
@@ -534,23 +529,18 @@ class RegionGrowthProtocol(Brain):
                 target_k[cand_row[best]] = cand_k[best]
             # every free robot records the sites it hears held (its own memory) ...
             site_of = self.site_index[sk[:, 0] - self.klo[0], sk[:, 1] - self.klo[1]]
-            seen = []
             for q, r in enumerate(rows.tolist()):
                 rec = mems[r].seen_held(self.site_k.shape[0])
                 rec[site_of[starts[q] : starts[q] + cnt[q, 0]]] = True
-                seen.append(rec)
-            # ... and one with no site to take heads for the nearest it has not seen
-            # held (beyond its range its state is unknown until it comes near)
-            lacking = ~np.isfinite(target[rows, 0])
-            if lacking.any():
-                self._aim(
-                    batch,
-                    known,
-                    rows[lacking],
-                    seed_at,
-                    [seen[q] for q in np.flatnonzero(lacking).tolist()],
-                    aim,
-                )
+
+        # -- a free robot with no site to take heads for the nearest inside site it
+        # has not seen held (beyond its range its state is unknown until it comes
+        # near), wherever it is, once it knows where the seed's site is ----------
+        lacking = np.flatnonzero(free & ~np.isfinite(target[:, 0]) & np.isfinite(seed_at[:, 0]))
+        if lacking.size:
+            m_sites = self.site_k.shape[0]
+            seen = [mems[r].seen_held(m_sites) for r in lacking.tolist()]
+            self._aim(batch, known, lacking, seed_at, seen, aim)
 
         has_target = np.isfinite(target[:, 0])
         tdist = np.hypot(target[:, 0], target[:, 1])
@@ -560,24 +550,16 @@ class RegionGrowthProtocol(Brain):
         cmd[jump] = target[jump] / tau  # lands on the site this step
         cmd[far] = v * target[far] / tdist[far, None]
 
-        # -- rows that hear settled robots but have no site: to the nearest site
-        # not known to be held, else walk inside the shape --------------------------
-        aiming = free & seeking & ~has_target & np.isfinite(aim[:, 0])
+        # -- to the site aimed at (it waits there until the front comes by); with
+        # every site in reach seen held: walk inside the shape, or to the seed ---
+        aiming = free & ~has_target & np.isfinite(aim[:, 0])
         an = np.hypot(aim[aiming, 0], aim[aiming, 1])
         cmd[aiming] = v * aim[aiming] / np.maximum(an, v * tau)[:, None]
         walk = free & seeking & ~has_target & ~aiming
         if walk.any():
             self._walk(np.flatnonzero(walk), seed_at, toward, wander, cmd, batch.uid)
         wander[~walk] = np.nan
-
-        # -- rows that hear no settled robot: on to the site they last headed for
-        # (a line across a gap of the shape), else to the seed's site, if known ----
-        resume = free & ~seeking & np.isfinite(last_aim[:, 0])
-        rn = np.hypot(last_aim[:, 0], last_aim[:, 1])
-        resume &= rn > v * tau
-        aim[resume] = last_aim[resume]
-        cmd[resume] = v * last_aim[resume] / rn[resume, None]
-        head = free & ~seeking & ~resume & np.isfinite(seed_at[:, 0])
+        head = free & ~seeking & ~has_target & ~aiming & np.isfinite(seed_at[:, 0])
         hn = np.hypot(seed_at[head, 0], seed_at[head, 1])
         cmd[head] = v * seed_at[head] / np.maximum(hn, 1e-12)[:, None]
 
@@ -592,7 +574,6 @@ class RegionGrowthProtocol(Brain):
         new[:, _STEP : _STEP + 2] = tau * cmd
         new[:, _SEED : _SEED + 2] = seed_at - tau * cmd  # kept after this step's move
         new[:, _WANDER : _WANDER + 2] = wander
-        new[:, _AIM : _AIM + 2] = aim - tau * cmd
         for m, r in zip(memories, new, strict=True):
             if m is not None:
                 m.row = r
