@@ -147,7 +147,7 @@ def test_a_bad_filter_table_names_its_field(table, field):
 def test_the_filtered_variant_carries_its_filter_and_the_scenario_overrides_it():
     raw = task_scenario("ch4-arbitrary-plus", 0)
     assert scenario_from_dict(raw).sensing_filter is None
-    raw["protocol"] = "ch4-arbitrary-filtered"
+    raw["protocol"] = "ch4-arbitrary-robust"
     sc = scenario_from_dict(raw)
     assert sc.sensing_filter.name == "alpha-beta"
     assert sc.sensing_filter.options.acceleration == 11.0

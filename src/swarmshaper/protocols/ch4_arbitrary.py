@@ -37,7 +37,7 @@ from __future__ import annotations
 import itertools
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field
@@ -134,6 +134,11 @@ class PlusOptions(StrictModel):
     hysteresis: float = Field(1.0, ge=0, le=1)
     lock_radius: float = Field(0.5, gt=0, le=1)
     dwell_steps: int = Field(200, ge=0, le=10**7)
+    #: ``"mean"``: u_i is the mean of the edge errors over the neighbours and
+    #: itself; ``"sum"``: once the robot keeps its fit (past the dwell), their
+    #: sum, at most ``max_speed`` x R per second (the mean before)
+    edge_law: Literal["mean", "sum"] = "mean"
+    max_speed: float = Field(0.1, gt=0, le=1e6)
 
 
 class _Ch4Base(MapPointBrain):
@@ -484,31 +489,68 @@ class ArbitraryPlusProtocol(_Ch4Base):
     def control(self, batch: ViewBatch, memories: list[Any], workspace: Workspace) -> np.ndarray:
         obs, phi = self.edge_errors(batch, memories, workspace)
         n = batch.n
-        count = np.bincount(obs, minlength=n) + 1.0  # the robot itself
-        return sum_rows(obs, phi, n) / count[:, None]
+        u = sum_rows(obs, phi, n)
+        mean = u / (np.bincount(obs, minlength=n) + 1.0)[:, None]  # the robot itself too
+        if self.options.edge_law == "mean":
+            return mean
+        # "sum": robots that keep their fit (past the dwell) sum their edges, capped
+        keep = np.fromiter(
+            (m is not None and m.locked and m.lock_age >= self.dwell for m in memories),
+            dtype=bool,
+            count=n,
+        )
+        cap = float(self.options.max_speed) * self.R
+        speed = np.hypot(u[:, 0], u[:, 1])
+        summed = u * np.minimum(1.0, cap / np.maximum(speed, 1e-300))[:, None]
+        return np.where(keep[:, None], summed, mean)
 
 
-@PROTOCOLS.register("ch4-arbitrary-filtered")
-class ArbitraryFilteredProtocol(ArbitraryPlusProtocol):
-    """``ch4-arbitrary-plus`` on smoothed readings (ours).
+class RobustOptions(PlusOptions):
+    """``ch4-arbitrary-robust`` options: the plus variant's, with the summed edge law."""
 
-    The same brain, run on what each robot's own alpha-beta tracker makes of
-    its noisy displacement readings
-    (:class:`~swarmshaper.engine.filters.AlphaBetaFilter` with
-    ``acceleration = 11`` m/s^2: the gains 0.0996 and 0.0052 at the fault
-    study's 0.2 m of noise and dt = 0.01 s; ``[sensing] filter`` overrides
-    it).  The one-time fit at the lock is what noise breaks: robots that lock
-    together fit the same configuration only if they see it alike, and
-    independent noise at each end of a link makes them see it differently
-    (docs/RELIABILITY.md).
+    edge_law: Literal["mean", "sum"] = "sum"
+
+
+@PROTOCOLS.register("ch4-arbitrary-robust")
+class ArbitraryRobustProtocol(ArbitraryPlusProtocol):
+    """``ch4-arbitrary-plus`` for noisy sensors and failed motors (ours).
+
+    Two changes, each measured on its own in docs/RELIABILITY.md:
+
+    1. **Filtered readings.**  The brain runs on what each robot's own
+       alpha-beta tracker makes of its noisy displacement readings
+       (:class:`~swarmshaper.engine.filters.AlphaBetaFilter` with
+       ``acceleration = 11`` m/s^2: gains 0.0996 and 0.0052 at the fault
+       study's 0.2 m of noise and dt = 0.01 s; ``[sensing] filter``
+       overrides it).  The one-time fit at the lock is what noise breaks:
+       robots that lock together fit the same configuration only if they see
+       it alike, and independent noise at each end of a link makes them see
+       it differently.  With exact sensing the readings pass through
+       unchanged.
+    2. **The summed edge law** (``edge_law = "sum"``): once a robot keeps its
+       fit (past the dwell), ``u_i = sum_j phi_ij``, at most ``max_speed x R``
+       per second, instead of the plus variant's mean over the neighbours and
+       the robot itself (the gathering keeps the mean).  A robot whose motors
+       have failed is a fixed anchor; the rest of the team must translate to
+       the formation placed at it, and that mode decays through the anchor's
+       few links.  Under the mean law it decays by about e every 36 s
+       (measured on seed 18 of the fault study: 1.55 m of error left at 60 s,
+       0.13 m at 150 s), about ``(N - 1)(k + 1)`` s for a team of N whose
+       anchor's neighbour has k links, so no 60 s run finishes.  The sum gives
+       each link its full weight.  Summing from the start instead (the
+       gathering too, capped at 0.5 R/s) lost connectivity in 4 of 20
+       fault-free runs.  The cap, 0.1 R per second, was chosen on seeds
+       100-114 of the fault study's task (missed links and failed motors;
+       0.1, 0.25 and 0.5 R/s reached 15, 14 and 9 of 15 under missed links,
+       14 of 15 each under failed motors), not on the seeds it is reported on.
 
     What it assumes beyond ``ch4-arbitrary-plus``: a robot keeps, for each
     neighbour it tracks, an estimate of the displacement and its rate, from
-    its own readings only; and it knows its own sensor's noise
-    (``[sensing] noise_std``, a figure of the sensor's maker), from which the
-    gains follow.  With exact sensing the readings pass through unchanged, so
-    the variant is then ``ch4-arbitrary-plus`` itself.
+    its own readings only; and it knows its own sensor's noise (``[sensing]
+    noise_std``, a figure of the sensor's maker), from which the gains
+    follow.  Its robots move faster (up to ``max_speed x R`` per second).
     """
 
-    name = "ch4-arbitrary-filtered"
+    name = "ch4-arbitrary-robust"
+    Options = RobustOptions
     sensing_filter = {"kind": "alpha-beta", "acceleration": 11.0}
