@@ -95,23 +95,53 @@ def _round(v: np.ndarray) -> np.ndarray:
 
 def _judge(grey, cell, origin, heading, samples, x, avoid=1.5):
     """(entering, coverage, offset) of positions ``x`` with the region translated so
-    that the samples' centroid is the team's (docs/regions.md, by hand)."""
-    shift = x.mean(axis=0) - samples.mean(axis=0)
-    o = np.asarray(origin) + shift
+    that the samples' centroid is the team's, then by closest-point rounds onto the
+    inside cell centres (docs/regions.md, by hand: a full distance matrix)."""
     rows, cols = grey.shape
     i0, j0 = rows // 2, (cols - 1) // 2
     c, s = math.cos(heading), math.sin(heading)
+    ii, jj = np.nonzero(grey == 0)
+    local_centres = np.column_stack([(jj - j0) * cell, (i0 - ii) * cell])
     level = grey[(grey > 0) & (grey < 1)].min()
-    entered, cells = 0, []
-    for p in x:
-        dx, dy = p - o
-        lx, ly = c * dx + s * dy, -s * dx + c * dy
-        col, row = j0 + int(_round(np.array(lx / cell))), i0 - int(_round(np.array(ly / cell)))
-        on = 0 <= row < rows and 0 <= col < cols
-        g = grey[row, col] if on else 1.0
-        entered += g <= level
-        if on:
-            cells.append((row, col))
+
+    def place(o):
+        entered, cells = 0, []
+        for p in x:
+            dx, dy = p - o
+            lx, ly = c * dx + s * dy, -s * dx + c * dy
+            col, row = j0 + int(_round(np.array(lx / cell))), i0 - int(_round(np.array(ly / cell)))
+            on = 0 <= row < rows and 0 <= col < cols
+            entered += (grey[row, col] if on else 1.0) <= level
+            if on:
+                cells.append((row, col))
+        return entered, cells
+
+    shift = x.mean(axis=0) - samples.mean(axis=0)
+    for _ in range(20):
+        o = np.asarray(origin) + shift
+        dx, dy = (x - o).T
+        lx = np.column_stack([c * dx + s * dy, -s * dx + c * dy])
+        near = local_centres[np.argmin(((lx[:, None] - local_centres[None]) ** 2).sum(-1), 1)]
+        r = (near - lx).mean(axis=0)
+        if np.hypot(*r) < 1e-6:
+            break
+        shift = shift - np.array([c * r[0] - s * r[1], s * r[0] + c * r[1]])
+    entered, cells = place(np.asarray(origin) + shift)
+    if entered < len(x):  # the best offset within a cell each way, quarter cells apart
+        grid = [(a / 4, b / 4) for a in range(-4, 5) for b in range(-4, 5)]
+        grid.sort(key=lambda d: (math.hypot(*d), d[0], d[1]))
+        tried = [
+            (
+                place(np.asarray(origin) + shift + cell * np.array([c * a - s * b, s * a + c * b]))[
+                    0
+                ],
+                -k,
+            )
+            for k, (a, b) in enumerate(grid)
+        ]
+        a, b = grid[-max(tried)[1]]
+        shift = shift + cell * np.array([c * a - s * b, s * a + c * b])
+        entered, cells = place(np.asarray(origin) + shift)
     k = math.floor(avoid / cell)
     inside = list(zip(*np.nonzero(grey == 0), strict=True))
     covered = sum(any(abs(r - a) <= k and abs(q - b) <= k for a, b in cells) for r, q in inside)
