@@ -277,6 +277,18 @@ def test_the_growth_fills_the_shape_with_a_lattice_inside_it(heading, shape_dir)
     assert np.hypot(*m["region_offset"]) > 0.5
 
 
+def test_the_growth_fills_with_noisy_sensing_given_an_arrival_tolerance(shape_dir):
+    # measured on the star example: 0.01 m of noise and arrive_tol = 0 never fill it
+    raw = _raw(
+        "region-growth",
+        t_max=12.0,
+        sensing={"noise_std": 0.01},
+        protocol_options={"arrive_tol": 0.05},
+    )
+    res, out = _run(_load(raw, shape_dir))
+    assert res.metrics["converged"] and res.metrics["outcome"] == "filled"
+
+
 def test_a_robot_out_of_range_of_a_pushed_robot_decides_the_same(shape_dir):
     sc = _load(_raw("region-growth"), shape_dir)
     start = np.column_stack([np.linspace(0.0, 12.5, 14), np.linspace(0.0, 1.0, 14)])
@@ -336,6 +348,11 @@ def test_same_seed_same_summary_bytes(protocol, shape_dir):
         ("region-growth", {"protocol_options": {"spacing": -1.0}}, "protocol_options.spacing"),
         ("region-growth", {"protocol_options": {"spacing": "wide"}}, "protocol_options.spacing"),
         ("region-growth", {"protocol_options": {"spacing": 2.2}}, "protocol_options.margin"),
+        (
+            "region-growth",
+            {"protocol_options": {"arrive_tol": -0.1}},
+            "protocol_options.arrive_tol",
+        ),
     ],
 )
 def test_bad_input_names_the_field(protocol, over, field, shape_dir):

@@ -27,10 +27,12 @@ declare ``localisation``:
   the orientation of D is) and the position is the team's.
 * **The judge.**  The ``region-team`` measure
   (:mod:`swarmshaper.measures.region_team`): MSE's metrics, unchanged, with
-  the region translated every step so that its samples' centroid lies on
+  the region translated every step onto the team: its samples' centroid on
   the team's (the least-squares placement for any one-to-one assignment to
-  the samples).  ``region_offset`` is that translation at the end, from the
-  given origin: where the team built the shape.
+  the samples), refined by closest-point rounds onto the inside cells and a
+  last offset within a cell that enters the most robots.  ``region_offset``
+  is that translation at the end, from the given origin: where the team
+  built the shape.
 * **The reference.**  Least total straight-line travel to the samples with
   a free translation (``centralised_reference``, as for a map), since the
   robots may build the shape anywhere.

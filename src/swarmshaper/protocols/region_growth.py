@@ -213,6 +213,12 @@ class RegionGrowthOptions(StrictModel):
         With bodies (``robots.radius`` > 0) a free robot gives way to any
         neighbour nearer than ``2 radius + clearance_margin`` m (module
         docstring); settled robots never move.
+    arrive_tol
+        A robot settles when its site is this near (m); 0: on the site itself
+        (it lands on it exactly, its last step being the rest of the way).
+        With noisy sensing the site it reads moves from step to step, so it
+        never lands on it: give a few ``noise_std`` (measured: with 0.01 m of
+        noise, 0 never fills the example's star, 0.05 fills it).
     """
 
     seed_robot: Annotated[int, Field(ge=0)] = 0
@@ -220,6 +226,7 @@ class RegionGrowthOptions(StrictModel):
     speed: Positive = 4.0
     margin: Annotated[float, Field(ge=0.0)] = 0.5
     clearance_margin: Annotated[float, Field(ge=0.0, le=1e3)] = 0.1
+    arrive_tol: Annotated[float, Field(ge=0.0, le=1e3)] = 0.0
 
 
 def _inside_sites(shape: Region, anchor: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -544,7 +551,7 @@ class RegionGrowthProtocol(Brain):
 
         has_target = np.isfinite(target[:, 0])
         tdist = np.hypot(target[:, 0], target[:, 1])
-        arrive = has_target & (tdist <= _ARRIVED)
+        arrive = has_target & (tdist <= max(_ARRIVED, float(o.arrive_tol)))
         jump = has_target & ~arrive & (tdist <= v * tau)
         far = has_target & (tdist > v * tau)
         cmd[jump] = target[jump] / tau  # lands on the site this step
