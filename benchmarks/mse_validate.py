@@ -148,9 +148,12 @@ def octave_curves(folder: Path, t: float) -> dict:
 # -- the port ------------------------------------------------------------------------------
 
 
-def port_curves(summary: dict, start: np.ndarray, grey: np.ndarray, seed: int, t: float):
-    """``(entering, coverage)`` per step of the port from ``start``, with its own draws
-    (seed ``seed``), in the mean-belief frame as the code records them."""
+def port_curves(
+    summary: dict, start: np.ndarray, grey: np.ndarray, seed: int, t: float, every: int = 1
+):
+    """``(entering, coverage)`` of the port from ``start``, with its own draws (seed
+    ``seed``), in the mean-belief frame as the code records them, every ``every`` steps
+    (1: every step, as the study takes them)."""
     from swarmshaper.build import build_simulation
     from swarmshaper.formations.region import Region
     from swarmshaper.measures.region import coverage_rate, entering_rate
@@ -185,14 +188,15 @@ def port_curves(summary: dict, start: np.ndarray, grey: np.ndarray, seed: int, t
     shape = Region(np.asarray(grey, dtype=float), summary["cell"])
     r_avoid = params["r_avoid"]
     steps = round(t / DT)
-    ent = np.empty(steps + 1)
-    cov = np.empty(steps + 1)
+    ent = np.empty(steps // every + 1)
+    cov = np.empty(steps // every + 1)
     for k in range(steps + 1):
-        b = np.array([mem.state for mem in sim.world.objects("memory")])
-        placed = shape.placed((b[:, 0].mean(), b[:, 1].mean()), b[:, 4].mean())
-        x = sim.world.positions
-        ent[k] = entering_rate(placed, x)
-        cov[k] = coverage_rate(placed, x, r_avoid)
+        if k % every == 0:
+            b = np.array([mem.state for mem in sim.world.objects("memory")])
+            placed = shape.placed((b[:, 0].mean(), b[:, 1].mean()), b[:, 4].mean())
+            x = sim.world.positions
+            ent[k // every] = entering_rate(placed, x)
+            cov[k // every] = coverage_rate(placed, x, r_avoid)
         if k < steps:
             sim.step()
     return ent, cov

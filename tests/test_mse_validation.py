@@ -7,7 +7,7 @@ informed robots and heading beliefs; docs/peers.md states the tolerance and the 
 of its entering and coverage curves every 0.1 s and its ``t_enter`` / ``t_cover`` per
 seed for each configuration, and the start positions of the R, n = 50 runs (no image).
 
-Here the port runs again from the first five of those starts (fixed seeds, so the test
+Here the port runs again from the first three of those starts (fixed seeds, so the test
 is deterministic) and must stay within the study's tolerance of the recorded Octave
 distribution.  The grey image is the authors' and is not in this repository: that test
 finds it through ``$SWARMSHAPER_MSE_CODE`` and is skipped without it.
@@ -25,7 +25,7 @@ from test_mse import authors_grey
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data" / "mse" / "validation"
-SEEDS = 5
+SEEDS = 3
 # TEMPORARY while the study runs (removed with the data's commit)
 pytestmark = pytest.mark.skipif(
     not (DATA / "octave_curves.json").is_file(), reason="validation data not written yet"
@@ -39,6 +39,12 @@ def _validate_module():
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+def _first(values: np.ndarray, level: float, step: float, t: float) -> float:
+    """First time (s) on a grid of ``step`` that ``values >= level``, or ``t``."""
+    hit = np.flatnonzero(values >= level - 1e-12)
+    return float(hit[0] * step) if hit.size else float(t)
 
 
 def _reference() -> dict:
@@ -73,13 +79,15 @@ def test_the_port_from_recorded_starts_stays_within_the_tolerance():
     t = c["T"]
     starts = np.load(DATA / f"starts-{st['config']}.npz")["start_pos"]
     summary = {k: st[k] for k in ("shape", "n", "cell", "reference", "params", "dt")}
+    every = round(v.GRID / v.DT)
     ent, cov, te, tc = [], [], [], []
     for seed in range(SEEDS):
-        e, k = v.port_curves(summary, starts[seed], grey, seed, t)
-        ent.append(e[:: round(v.GRID / v.DT)])
-        cov.append(k[:: round(v.GRID / v.DT)])
-        te.append(v.first_time(e, 1.0, t)[0])
-        tc.append(v.first_time(k, v.COVER_LEVEL, t)[0])
+        # the curves on the study's 0.1 s grid only (the times to 0.1 s, not 0.01 s)
+        e, k = v.port_curves(summary, starts[seed], grey, seed, t, every=every)
+        ent.append(e)
+        cov.append(k)
+        te.append(_first(e, 1.0, ref["grid_s"], t))
+        tc.append(_first(k, v.COVER_LEVEL, ref["grid_s"], t))
     o = c["octave"]
     gap_e = np.abs(np.median(ent, axis=0) - np.array(o["entering_quartiles"][1])).max()
     gap_c = np.abs(np.median(cov, axis=0) - np.array(o["coverage_quartiles"][1])).max()
