@@ -78,7 +78,21 @@ class GrainRule:
         r = np.hypot(*self.wrap(d).reshape(-1, 2).T)
         return (r > self.tol) | (np.hypot(*np.asarray(d).reshape(-1, 2).T) < 0.5 * self.shortest)
 
-    def plan(self, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool] | None:
+    def lone_still(self, d: np.ndarray) -> np.ndarray:
+        """``(k,)`` bool: neighbours with a bad link that are the only robot of
+        their phase among the robot's neighbours (a phase of one)."""
+        d = np.asarray(d, dtype=float).reshape(-1, 2)
+        if d.shape[0] == 0:
+            return np.zeros(0, dtype=bool)
+        r = self.wrap(d)
+        gap = np.hypot(*self.wrap(r[:, None, :] - r[None, :, :]).transpose(2, 0, 1))
+        alone = (gap <= self.width).sum(axis=1) == 1
+        own = np.hypot(*r.T) <= self.width
+        return alone & ~own & self.bad_links(d)
+
+    def plan(
+        self, d: np.ndarray, anchors: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, bool] | None:
         """The repaired edges of a robot with displacements ``d`` (``(k, 2)``).
 
         1. Phases: each neighbour's offset ``wrap(d_j)`` from the robot's own
@@ -102,6 +116,10 @@ class GrainRule:
         4. Edges: to the neighbours of the phase, each wanting the lattice
            vector ``d_j - s``; neighbours of other phases pull nothing.
 
+        With ``anchors`` (``(k,)`` bool, ``ch3-scalable-anchored``), a phase
+        holding an anchor wins step 2: the robot keeps its own phase if an
+        anchor is in it, else joins the anchored phase with the most support.
+
         Returns
         -------
         (partners, desired, switched) or None
@@ -121,10 +139,19 @@ class GrainRule:
         own_phase = np.hypot(*cand.T) <= self.width
         foreign = np.flatnonzero(~own_phase)
         choice = 0
-        ahead = foreign[(cand[foreign] @ _YIELD_DIR > 0.0) & (support[foreign] >= 2)]
-        if ahead.size:
-            choice = int(ahead[np.argmax(support[ahead])])
-        if support[choice] < 2:
+        held = None
+        if anchors is not None and np.any(anchors):
+            held = same[:, np.asarray(anchors, dtype=bool)].any(axis=1)  # phases with an anchor
+        if held is not None and held[0]:
+            pass  # an anchor shares the robot's phase: stay
+        elif held is not None and held[foreign].any():
+            fa = foreign[held[foreign]]
+            choice = int(fa[np.argmax(support[fa])])
+        else:
+            ahead = foreign[(cand[foreign] @ _YIELD_DIR > 0.0) & (support[foreign] >= 2)]
+            if ahead.size:
+                choice = int(ahead[np.argmax(support[ahead])])
+        if support[choice] < 2 and not (held is not None and held[choice]):
             return None
         members = np.flatnonzero(same[choice])
         c = cand[choice] + self.wrap(r[members] - cand[choice]).mean(axis=0)

@@ -106,6 +106,12 @@ class Ch3Memory:
     #: the robot's own clock: activations so far, and the one of its last run
     ticks: int = 0
     last_tick: int = -(10**9)
+    #: ``ch3-scalable-anchored``: the tick at which ``grain_key`` was set, the
+    #: configuration its anchor test last ran on, and the track labels of the
+    #: neighbours it holds for anchors
+    grain_tick: int = 0
+    anchor_key: int = -1
+    anchors: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
 
 
 class Ch3Options(StrictModel):
@@ -327,6 +333,10 @@ class PlusOptions(Ch3Options):
     #: time (s, on the robot's clock) between two stall tests of the grain repair
     #: on activations with nothing to re-plan; 0 tests at every activation
     quiet_interval: NonNegative = 0.0
+    #: ``ch3-scalable-anchored``: time (s, on the robot's clock) a stalled
+    #: configuration with a bad link must stand before a neighbour alone in its
+    #: phase is held for an anchor; 0 never
+    anchor_hold: NonNegative = 0.0
 
 
 @PROTOCOLS.register("ch3-scalable-plus")
@@ -389,6 +399,7 @@ class ScalablePlusProtocol(_Ch3Base):
             if self.options.grain == "majority"
             else None
         )
+        self.anchor_hold = _samples(float(self.options.anchor_hold), context.dt)
 
     def command_of(self, obs: np.ndarray, phi: np.ndarray, n: int) -> np.ndarray:
         """``(n, 2)`` (3.8) with a linear zone: ``phi / max(|phi|, c tau q)`` summed."""
@@ -416,7 +427,10 @@ class ScalablePlusProtocol(_Ch3Base):
     def _grain_edges(
         self, view: LocalView, memory: Ch3Memory
     ) -> tuple[np.ndarray, np.ndarray] | None:
-        res = self.grain.plan(view.displacements)
+        anchors = None
+        if memory.anchors.size:
+            anchors = np.isin(view.neighbour_ids.astype(np.int64), memory.anchors)
+        res = self.grain.plan(view.displacements, anchors)
         if res is None:
             return None
         partners, desired, switched = res
@@ -428,6 +442,7 @@ class ScalablePlusProtocol(_Ch3Base):
     def _stalled(self, view: LocalView, memory: Ch3Memory, key: int) -> Decision:
         """A stalled robot with a bad link: the grain repair, once per configuration."""
         memory.grain_key = key
+        memory.grain_tick = memory.ticks
         got = self._grain_edges(view, memory)
         if got is None:
             return _NONE
@@ -453,10 +468,37 @@ class ScalablePlusProtocol(_Ch3Base):
             return _NONE
         key = int(displacement_signature(view.neighbour_ids, d)[0])
         if key == memory.grain_key:
+            if self._anchor_due(memory, key):
+                return self._anchor(view, memory, key)
             return _NONE
         if np.hypot(*self._own_command(view, memory)) > float(self.options.stall_speed):
             return _NONE
         return self._stalled(view, memory, key)
+
+    def _anchor_due(self, memory: Ch3Memory, key: int) -> bool:
+        """Whether the robot's configuration has stood ``anchor_hold`` on its clock
+        since its last grain run, and its anchor test has not run on it."""
+        return (
+            self.anchor_hold > 0
+            and memory.anchor_key != key
+            and memory.ticks - memory.grain_tick >= self.anchor_hold
+        )
+
+    def _anchor(self, view: LocalView, memory: Ch3Memory, key: int) -> Decision:
+        """A neighbour alone in its phase that has not moved all along: hold it
+        for an anchor (``ch3-scalable-anchored``), then the grain repair."""
+        memory.anchor_key = key
+        lone = self.grain.lone_still(view.displacements)
+        if not lone.any():
+            return _NONE
+        d = view.displacements
+        j = np.flatnonzero(lone)[int(np.argmin(np.hypot(*d[lone].T)))]
+        memory.anchors = np.union1d(memory.anchors, view.neighbour_ids[j : j + 1].astype(np.int64))
+        memory.grain = True
+        got = self._grain_edges(view, memory)
+        if got is None:
+            return _NONE
+        return self._store(memory, *got)
 
     def _quiet_rows(self, batch, rows, quiet, memories, workspace, out) -> None:
         if self.grain is None or batch.observer.size == 0:
@@ -482,6 +524,8 @@ class ScalablePlusProtocol(_Ch3Base):
             i = int(rows[idx])
             if keys[i] != memories[i].grain_key:
                 out[idx] = self._stalled(batch.view(i), memories[i], int(keys[i]))
+            elif self._anchor_due(memories[i], int(keys[i])):
+                out[idx] = self._anchor(batch.view(i), memories[i], int(keys[i]))
 
     def decide_batch(
         self, batch: ViewBatch, rows: np.ndarray, memories: list[Any], workspace: Workspace
@@ -499,3 +543,40 @@ class ScalablePlusProtocol(_Ch3Base):
             if done:
                 stack.update(batch.uid, np.asarray(done, dtype=np.intp), memories)
         return out
+
+
+class AnchoredOptions(PlusOptions):
+    """``ch3-scalable-anchored`` options: the plus variant's, with an anchor hold."""
+
+    anchor_hold: NonNegative = 3.0
+
+
+@PROTOCOLS.register("ch3-scalable-anchored")
+class ScalableAnchoredProtocol(ScalablePlusProtocol):
+    """``ch3-scalable-plus`` that builds its lattice on a robot that cannot move (ours).
+
+    The grain repair moves a robot only towards a phase that at least two of
+    its neighbours share.  A robot whose motors have failed off the others'
+    lattice is a phase of one: nobody joins it, and it cannot join them, so
+    the lattice keeps a defect for good (the plus variant's failures under
+    failed motors, docs/RELIABILITY.md).  Here a robot that is stalled with
+    a bad link, and whose whole configuration (every sensed displacement,
+    to 1 m) has stood unchanged for ``anchor_hold`` seconds on its own clock
+    since its last grain run, looks for a neighbour that is alone in its
+    phase (:meth:`~swarmshaper.protocols.ch3_grain.GrainRule.lone_still`).
+    A working robot alone in a phase would have moved to join its
+    neighbours; one that stood still that long is taken for stuck.  The
+    robot then holds that neighbour (by its track label) for an *anchor*:
+    while it tracks it, a phase holding an anchor wins its grain repair (it
+    joins it, or stays in it), and the rest of the team follows the
+    switched robots by the plus variant's rule.
+
+    What it assumes beyond ``ch3-scalable-plus``: nothing more of the robot
+    (it compares its own readings over time).  It can be wrong: a working
+    robot that the grain repair has left alone and still is taken for an
+    anchor too (then the team joins it, which is also a lattice), and two
+    stopped robots of different phases cannot both be satisfied.
+    """
+
+    name = "ch3-scalable-anchored"
+    Options = AnchoredOptions
