@@ -2,12 +2,13 @@
 
 Every method fills the five-pointed star of ``examples/mse-region.toml`` (its image,
 cell rule, heading and start: ``robots.count`` robots drawn connected in a 10 m
-square about the arena's origin, R = 2.5 m, 0.2 m bodies), with the star's centre
-cell placed on the start square's centre (``origin = [0, 0]``), so that every method
-is asked to fill the shape where the team stands: ``mse`` at that pose (its robots
-know where they are), the others where the team builds it (docs/regions.md, "Robots
-that do not know where they are").  Each method runs to the ``converged`` rule
-(every robot entered, 99 % covered, all at rest) or ``--t-max``.
+square about the arena's origin, ``--square`` sets its side; R = 2.5 m, 0.2 m
+bodies), with the star's centre cell placed on the start square's centre (``origin
+= [0, 0]``), so that every method is asked to fill the shape where the team stands:
+``mse`` at that pose (its robots know where they are), the others where the team
+builds it (docs/regions.md, "A map protocol on a region").  Each method runs to
+the ``converged`` rule (every robot entered, 99 % covered, all at rest) or
+``--t-max``.
 
     python benchmarks/study_region_methods.py --seeds 10 --count 30 --out out/region-methods
 
@@ -55,14 +56,18 @@ KEYS = (
 )
 
 
-def scenario(method: str, seed: int, count: int, t_max: float) -> dict[str, Any]:
-    """The raw scenario of one run (a dict, as parsed from TOML)."""
+def scenario(
+    method: str, seed: int, count: int, t_max: float, square: float = 10.0
+) -> dict[str, Any]:
+    """The raw scenario of one run (a dict, as parsed from TOML); ``square`` is the
+    side (m) of the start square."""
     name, over = METHODS[method]
     raw = tomllib.loads((EXAMPLES / name).read_text())
     raw.update(over)
     raw["seed"] = seed
     raw["formation"]["origin"] = [0.0, 0.0]
     raw["robots"]["count"] = count
+    raw["robots"]["region"] = square
     raw["stop"] = {**raw.get("stop", {}), "rule": "converged", "t_max": t_max}
     raw["sensing"] = {**raw.get("sensing", {}), "range": 2.5}
     if "range" in raw.get("control", {}):
@@ -71,12 +76,12 @@ def scenario(method: str, seed: int, count: int, t_max: float) -> dict[str, Any]
     return raw
 
 
-def one(job: tuple[str, int, int, float]) -> dict[str, Any]:
+def one(job: tuple[str, int, int, float, float]) -> dict[str, Any]:
     from swarmshaper.runner import run
     from swarmshaper.scenario import scenario_from_dict
 
-    method, seed, count, t_max = job
-    sc = scenario_from_dict(scenario(method, seed, count, t_max), base_dir=EXAMPLES)
+    method, seed, count, t_max, square = job
+    sc = scenario_from_dict(scenario(method, seed, count, t_max, square), base_dir=EXAMPLES)
     t0 = time.perf_counter()
     m = run(sc).metrics
     out = {k: m.get(k) for k in KEYS}
@@ -123,11 +128,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--count", type=int, default=30)
     ap.add_argument("--t-max", type=float, default=20.0)
+    ap.add_argument("--square", type=float, default=10.0, help="start square side (m)")
     ap.add_argument("--methods", nargs="*", default=list(METHODS), choices=list(METHODS))
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args(argv)
-    jobs = [(m, s, a.count, a.t_max) for m in a.methods for s in range(1, a.seeds + 1)]
+    jobs = [(m, s, a.count, a.t_max, a.square) for m in a.methods for s in range(1, a.seeds + 1)]
     if a.workers > 1:
         with ProcessPoolExecutor(a.workers) as pool:
             rows = list(pool.map(one, jobs))
