@@ -598,6 +598,53 @@ def reproduce_faults(out_dir: Path, seeds: int, protocols: str | None, cases: st
         click.echo(f"wrote {p}")
 
 
+@cli.command("sweep", short_help="Run a study's trials into a resumable SQLite database.")
+@click.argument("study", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--db",
+    "db_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="The results database (created if missing; finished trials are skipped).",
+)
+@click.option(
+    "--backend",
+    type=click.Choice(["local"]),
+    default="local",
+    show_default=True,
+    help="Where the trials run: worker processes on this machine.",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(1, 256),
+    default=None,
+    help="Worker processes (default: the CPUs, at most 4; 1 runs in this process).",
+)
+def sweep_cmd(study: Path, db_path: Path, backend: str, workers: int | None) -> None:
+    """Run every trial of STUDY (a TOML file, docs/sweeps.md) not yet in --db.
+
+    Each trial's row (its JSON summary, wall time and host, or its one-line
+    error) is written as it ends, so a killed sweep resumes where it stopped.
+    """
+    from swarmshaper.sweeps import ResultsDB, load_study, sweep
+
+    try:
+        st = load_study(study)
+        db = ResultsDB(db_path)
+    except InputError as e:
+        _fail_input(e)
+    close, update = _progress(True)
+    try:
+        counts = sweep(st, db, workers=workers, progress=update)
+    finally:
+        close()
+        db.close()
+    click.echo(
+        f"{counts['trials']} trials: {counts['skipped']} already in {db_path.name}, "
+        f"{counts['done']} done, {counts['failed']} failed"
+    )
+
+
 @cli.group()
 def bench() -> None:
     """Measure the engine on this machine."""

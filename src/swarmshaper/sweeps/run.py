@@ -1,0 +1,102 @@
+"""Running a study's trials, skipping the finished ones, writing each row as it ends."""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import os
+import socket
+import time
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any
+
+from swarmshaper.errors import one_line
+from swarmshaper.sweeps.db import ResultsDB
+from swarmshaper.sweeps.study import Study, Trial
+
+__all__ = ["run_trial", "sweep"]
+
+Progress = Callable[[str, float, float], None]
+
+
+def run_trial(job: tuple[Trial, str]) -> dict[str, Any]:
+    """One trial, as a database row (a failure is a row too, with its one-line error).
+
+    The summary is the run's JSON summary without ``wall_time_s`` (the row's
+    ``wall_s`` holds it), so rows of the same trial agree wherever they ran.
+    """
+    from swarmshaper.runner import run
+    from swarmshaper.scenario import scenario_from_dict
+
+    trial, base_dir = job
+    t0 = time.perf_counter()
+    try:
+        sc = scenario_from_dict(copy.deepcopy(trial.raw), base_dir=Path(base_dir))
+        metrics = dict(run(sc).metrics)
+        metrics.pop("wall_time_s", None)
+        status, summary = "done", metrics
+    except Exception as e:  # noqa: BLE001 -- a failed trial is recorded, the sweep goes on
+        status, summary = "failed", {"error": f"{type(e).__name__}: {one_line(e, 400)}"}
+    return {
+        "key": trial.key,
+        "seed": trial.seed,
+        "params": trial.params,
+        "status": status,
+        "summary": summary,
+        "wall_s": time.perf_counter() - t0,
+        "host": socket.gethostname(),
+    }
+
+
+def sweep(
+    study: Study,
+    db: ResultsDB,
+    *,
+    workers: int | None = None,
+    progress: Progress | None = None,
+) -> dict[str, int]:
+    """Run every trial of ``study`` that ``db`` does not hold yet.
+
+    Only this process writes the database: workers return rows.  Rows are
+    written in the order trials end, each in its own transaction.
+
+    Returns
+    -------
+    dict
+        ``{"trials": all, "skipped": already held, "done": ..., "failed": ...}``.
+    """
+    have = db.done_keys()
+    todo = [t for t in study.trials if t.key not in have]
+    counts = {"trials": len(study.trials), "skipped": len(study.trials) - len(todo)}
+    counts.update(done=0, failed=0)
+    total = len(todo)
+    if progress is not None:
+        progress("trials", 0, total)
+
+    def record(row: dict[str, Any]) -> None:
+        db.write({**row, "study": study.name})
+        counts[row["status"]] += 1
+        if progress is not None:
+            progress("trials", counts["done"] + counts["failed"], total)
+
+    workers = workers or min(4, os.cpu_count() or 1)
+    jobs = [(t, study.base_dir) for t in todo]
+    if workers == 1 or len(jobs) <= 1:
+        for job in jobs:
+            record(run_trial(job))
+        return counts
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        pending = set()
+        it = iter(jobs)
+        for job in itertools.islice(it, 2 * workers):
+            pending.add(pool.submit(run_trial, job))
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in finished:
+                record(f.result())
+                nxt = next(it, None)
+                if nxt is not None:
+                    pending.add(pool.submit(run_trial, nxt))
+    return counts
