@@ -204,3 +204,31 @@ def test_a_sweep_killed_mid_way_resumes_to_exactly_the_expected_trials(tmp_path)
     sweep(st, d, workers=1)
     d.close()
     assert sorted(rows) == sorted(_db_rows(whole))  # the same rows as a run never killed
+
+
+def test_the_dask_backend_gives_the_local_rows(tmp_path):
+    pytest.importorskip("distributed")
+    st = load_study(
+        _study(tmp_path, 'protocol = ["ch2-conflict", "ch2-most-neighbour"]\n', "seeds = 2")
+    )
+    local, remote = ResultsDB(tmp_path / "local.sqlite"), ResultsDB(tmp_path / "dask.sqlite")
+    sweep(st, local, workers=1)
+    counts = sweep(st, remote, workers=2, backend="dask")
+    assert counts == {"trials": 4, "skipped": 0, "done": 4, "failed": 0}
+    local.close(), remote.close()
+    assert _db_rows(tmp_path / "dask.sqlite") and sorted(
+        _db_rows(tmp_path / "dask.sqlite")
+    ) == sorted(_db_rows(tmp_path / "local.sqlite"))
+
+
+def test_scheduler_options_are_checked(tmp_path):
+    path = _study(tmp_path)
+    db = str(tmp_path / "r.sqlite")
+    r = cli_in_process("sweep", str(path), "--db", db, "--scheduler", "tcp://127.0.0.1:1")
+    assert r.returncode == 2 and "--scheduler: is for --backend dask" in r.stderr
+    pytest.importorskip("distributed")
+    from swarmshaper.sweeps.run import dask_client
+
+    with pytest.raises(InputError) as e:
+        dask_client("tcp://127.0.0.1:1", 1, timeout="1s")
+    assert e.value.field == "--scheduler" and "cannot reach" in e.value.problem

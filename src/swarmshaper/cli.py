@@ -6,6 +6,7 @@ problem, nothing written), 1 internal error.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import sys
 from pathlib import Path
@@ -609,18 +610,27 @@ def reproduce_faults(out_dir: Path, seeds: int, protocols: str | None, cases: st
 )
 @click.option(
     "--backend",
-    type=click.Choice(["local"]),
+    type=click.Choice(["local", "dask"]),
     default="local",
     show_default=True,
-    help="Where the trials run: worker processes on this machine.",
+    help="Where the trials run: worker processes here, or Dask workers (a LocalCluster "
+    "on loopback, or --scheduler's cluster).",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    metavar="ADDRESS",
+    help="With --backend dask: the address of a running Dask scheduler (tcp://host:port).",
 )
 @click.option(
     "--workers",
     type=click.IntRange(1, 256),
     default=None,
-    help="Worker processes (default: the CPUs, at most 4; 1 runs in this process).",
+    help="Worker processes (default: the CPUs, at most 4; 1 runs locally in this process).",
 )
-def sweep_cmd(study: Path, db_path: Path, backend: str, workers: int | None) -> None:
+def sweep_cmd(
+    study: Path, db_path: Path, backend: str, scheduler: str | None, workers: int | None
+) -> None:
     """Run every trial of STUDY (a TOML file, docs/sweeps.md) not yet in --db.
 
     Each trial's row (its JSON summary, wall time and host, or its one-line
@@ -629,13 +639,26 @@ def sweep_cmd(study: Path, db_path: Path, backend: str, workers: int | None) -> 
     from swarmshaper.sweeps import ResultsDB, load_study, sweep
 
     try:
+        if scheduler is not None and backend != "dask":
+            raise InputError("--scheduler", "is for --backend dask")
+        if backend == "dask":
+            from swarmshaper.sweeps.run import dask_client  # dask missing: refused here
+
+            if importlib.util.find_spec("distributed") is None:
+                dask_client(None, 1)
         st = load_study(study)
         db = ResultsDB(db_path)
     except InputError as e:
         _fail_input(e)
     close, update = _progress(True)
     try:
-        counts = sweep(st, db, workers=workers, progress=update)
+        counts = sweep(
+            st, db, workers=workers, progress=update, backend=backend, scheduler=scheduler
+        )
+    except InputError as e:
+        db.close()
+        close()
+        _fail_input(e)
     finally:
         close()
         db.close()

@@ -12,11 +12,11 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
-from swarmshaper.errors import one_line
+from swarmshaper.errors import InputError, one_line
 from swarmshaper.sweeps.db import ResultsDB
 from swarmshaper.sweeps.study import Study, Trial
 
-__all__ = ["run_trial", "sweep"]
+__all__ = ["dask_client", "run_trial", "sweep"]
 
 Progress = Callable[[str, float, float], None]
 
@@ -50,17 +50,67 @@ def run_trial(job: tuple[Trial, str]) -> dict[str, Any]:
     }
 
 
+def dask_client(scheduler: str | None, workers: int, timeout: str = "10s") -> Any:
+    """A ``distributed.Client``: on the cluster at ``scheduler``, or on a new
+    ``LocalCluster`` of ``workers`` single-threaded processes bound to loopback.
+
+    Raises
+    ------
+    InputError
+        Dask is not installed (``--backend``), or the scheduler cannot be
+        reached (``--scheduler``).
+    """
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise InputError(
+            "--backend", "dask is not installed: pip install 'swarmshaper[dask]'"
+        ) from None
+    if scheduler is not None:
+        try:
+            return Client(scheduler, timeout=timeout)
+        except (OSError, TimeoutError, ValueError) as e:
+            raise InputError("--scheduler", f"cannot reach '{scheduler}' ({one_line(e)})") from None
+    cluster = LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+    )
+    return Client(cluster)
+
+
+def _dask_rows(client: Any, jobs: list[tuple[Trial, str]], depth: int):
+    """Rows of ``jobs`` as they end on the cluster, at most ``depth`` in flight."""
+    from distributed import as_completed
+
+    it = iter(jobs)
+    first = [client.submit(run_trial, j, pure=False) for j in itertools.islice(it, depth)]
+    done = as_completed(first)
+    for fut in done:
+        row = fut.result()
+        fut.release()
+        nxt = next(it, None)
+        if nxt is not None:
+            done.add(client.submit(run_trial, nxt, pure=False))
+        yield row
+
+
 def sweep(
     study: Study,
     db: ResultsDB,
     *,
     workers: int | None = None,
     progress: Progress | None = None,
+    backend: str = "local",
+    scheduler: str | None = None,
 ) -> dict[str, int]:
     """Run every trial of ``study`` that ``db`` does not hold yet.
 
-    Only this process writes the database: workers return rows.  Rows are
-    written in the order trials end, each in its own transaction.
+    Only this process writes the database: workers (local processes, or Dask
+    workers with ``backend = "dask"``) return rows.  Rows are written in the
+    order trials end, each in its own transaction.
 
     Returns
     -------
@@ -83,6 +133,21 @@ def sweep(
 
     workers = workers or min(4, os.cpu_count() or 1)
     jobs = [(t, study.base_dir) for t in todo]
+    if backend == "dask":
+        if not jobs:
+            return counts
+        client = dask_client(scheduler, workers)
+        try:
+            for row in _dask_rows(client, jobs, 2 * workers):
+                record(row)
+        finally:
+            cluster = client.cluster
+            client.close()
+            if scheduler is None and cluster is not None:
+                cluster.close()
+        return counts
+    if backend != "local":
+        raise InputError("--backend", f"unknown backend '{backend}'; valid: local, dask")
     if workers == 1 or len(jobs) <= 1:
         for job in jobs:
             record(run_trial(job))
