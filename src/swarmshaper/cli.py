@@ -668,6 +668,44 @@ def sweep_cmd(
     )
 
 
+@cli.command("report", short_help="Tables, figures and exports of a sweep's results database.")
+@click.argument("db_path", metavar="RESULTS", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Folder (created) for report.md, report.html and the figures.",
+)
+@click.option("--csv", "as_csv", is_flag=True, help="Also write trials.csv, one row per trial.")
+@click.option(
+    "--parquet", "as_parquet", is_flag=True, help="Also write trials.parquet (needs pyarrow)."
+)
+def report_cmd(db_path: Path, out_dir: Path, as_csv: bool, as_parquet: bool) -> None:
+    """Success rates (Wilson intervals) and medians (bootstrap intervals) per
+    protocol against each swept axis of RESULTS (docs/sweeps.md)."""
+    from swarmshaper.outdir import check_out_dir
+    from swarmshaper.sweeps import ResultsDB
+    from swarmshaper.sweeps.report import write_report
+
+    try:
+        if as_parquet and importlib.util.find_spec("pyarrow") is None:
+            raise InputError("--parquet", "needs pyarrow: pip install 'swarmshaper[report]'")
+        db = ResultsDB(db_path, create=False)
+        rows = db.rows()
+        db.close()
+        if not rows:
+            raise InputError("--db", "holds no trials yet", str(db_path))
+        check_out_dir(out_dir)
+    except InputError as e:
+        _fail_input(e)
+    names = sorted({r["study"] for r in rows})
+    for p in write_report(
+        rows, out_dir, name=", ".join(names), as_csv=as_csv, as_parquet=as_parquet
+    ):
+        click.echo(f"wrote {p}")
+
+
 @cli.group()
 def bench() -> None:
     """Measure the engine on this machine."""

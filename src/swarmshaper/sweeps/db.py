@@ -44,6 +44,13 @@ CREATE TABLE IF NOT EXISTS trials (
 class ResultsDB:
     """A sweep's SQLite results file (created if missing).
 
+    Parameters
+    ----------
+    path
+        The file.
+    create
+        False: a missing file is refused (``report`` reads, never creates).
+
     Raises
     ------
     InputError
@@ -51,8 +58,10 @@ class ResultsDB:
         another schema version (field ``--db``).
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, create: bool = True) -> None:
         self.path = Path(path)
+        if not create and not self.path.is_file():
+            raise InputError("--db", "no such results database", str(self.path))
         if self.path.exists() and not self.path.is_file():
             raise InputError("--db", "is not a file", str(self.path))
         if not self.path.parent.is_dir():
