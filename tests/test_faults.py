@@ -178,6 +178,32 @@ def test_reproduce_faults_writes_its_files(tmp_path):
     assert (out / "faults.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_reproduce_faults_keeps_its_runs_and_resumes_from_them(tmp_path):
+    import sqlite3
+
+    args = ("reproduce", "faults", "--seeds", "2", "--protocols", "ch2-conflict")
+    args += ("--cases", "missed", "--db", str(tmp_path / "f.sqlite"))
+    r = cli_in_process(*args, "--out", tmp_path / "a")
+    assert r.returncode == 0, r.stderr
+    con = sqlite3.connect(tmp_path / "f.sqlite")
+    rows = con.execute("SELECT key, params FROM trials ORDER BY key").fetchall()
+    assert len(rows) == 4  # 2 seeds x (fault-free, missed)
+    con.execute("DELETE FROM trials WHERE key = ?", (rows[0][0],))  # as if killed before it
+    con.commit()
+    con.close()
+    r = cli_in_process(*args, "--out", tmp_path / "b")
+    assert r.returncode == 0, r.stderr
+    con = sqlite3.connect(tmp_path / "f.sqlite")
+    assert con.execute("SELECT key, params FROM trials ORDER BY key").fetchall() == rows
+    con.close()
+    a = json.loads((tmp_path / "a" / "faults.json").read_text())
+    b = json.loads((tmp_path / "b" / "faults.json").read_text())
+    assert a["rows"] == b["rows"]
+    strip = [{k: v for k, v in run.items() if k != "wall_time_s"} for run in a["runs"]]
+    assert strip == [{k: v for k, v in run.items() if k != "wall_time_s"} for run in b["runs"]]
+    assert (tmp_path / "a" / "faults.md").read_text() == (tmp_path / "b" / "faults.md").read_text()
+
+
 def test_reproduce_faults_not_applicable_rows(tmp_path):
     """A fixed team takes no removal, a protocol without comms no loss: stated."""
     from swarmshaper.experiments.faults import applicable

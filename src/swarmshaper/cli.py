@@ -554,7 +554,17 @@ def _names(text: str | None) -> tuple[str, ...] | None:
     help="Comma-separated cases among noise, loss, missed, removal, motors "
     "(default: all; the fault-free runs always run).",
 )
-def reproduce_faults(out_dir: Path, seeds: int, protocols: str | None, cases: str | None) -> None:
+@click.option(
+    "--db",
+    "db_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Keep every run in this results database as it ends (docs/sweeps.md); a rerun "
+    "reads back the runs it holds, so a killed study resumes.",
+)
+def reproduce_faults(
+    out_dir: Path, seeds: int, protocols: str | None, cases: str | None, db_path: Path | None
+) -> None:
     """Fault-free and faulty success rates of every protocol (docs/RELIABILITY.md).
 
     Faults: 0.2 m sensing noise, 20% message loss (protocols that communicate),
@@ -580,6 +590,10 @@ def reproduce_faults(out_dir: Path, seeds: int, protocols: str | None, cases: st
         for c in picked or ():
             if c not in CASES:
                 raise InputError("--cases", f"unknown case '{c}'; valid: {', '.join(CASES[1:])}")
+        if db_path is not None:
+            from swarmshaper.sweeps import ResultsDB
+
+            ResultsDB(db_path).close()  # a bad --db is refused before any run
     except InputError as e:
         _fail_input(e)
     if chosen is not None and not chosen:
@@ -592,6 +606,7 @@ def reproduce_faults(out_dir: Path, seeds: int, protocols: str | None, cases: st
             protocols=chosen,
             cases=CASES if picked is None else picked,
             progress=update,
+            db=db_path,
         )
     finally:
         close()

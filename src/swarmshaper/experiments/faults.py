@@ -236,7 +236,7 @@ def _trial(job: tuple[str, str, int, float | None]) -> dict[str, Any]:
     from swarmshaper.runner import result_of
     from swarmshaper.scenario import scenario_from_dict
 
-    protocol, case, seed, t_fault = job
+    protocol, case, seed, t_fault = tuple(job)
     wall = time.perf_counter()
     sc = scenario_from_dict(with_case(task_scenario(protocol, seed), case, t_fault))
     sim = build_simulation(sc)
@@ -278,6 +278,12 @@ def _trial(job: tuple[str, str, int, float | None]) -> dict[str, Any]:
         "wall_time_s": round(time.perf_counter() - wall, 3),
         **({"faults": m["faults"]} if "faults" in m else {}),
     }
+
+
+def _describe(job: list[Any]) -> tuple[int, dict[str, Any]]:
+    """A fault-study job's database row: its seed and its parameters."""
+    protocol, case, seed, t_fault = job
+    return int(seed), {"protocol": protocol, "case": case, "t_fault": t_fault}
 
 
 def _median(vals: list[float]) -> float | None:
@@ -332,6 +338,7 @@ def reproduce(
     cases: tuple[str, ...] = CASES,
     workers: int | None = None,
     progress: bool | Progress | None = False,
+    db: str | Path | None = None,
 ) -> list[Path]:
     """Run the fault study and write ``faults.md``, ``faults.json`` and ``faults.png``.
 
@@ -352,6 +359,11 @@ def reproduce(
     progress
         Trial progress, called as ``progress(label, done, total)`` for the
         pool of fault-free runs and then for the pool of faulty runs.
+    db
+        A sweep results database (docs/sweeps.md) that keeps every run as it
+        ends: runs it already holds (same protocol, case, seed and fault time,
+        same package version) are read back instead of run again, so a killed
+        study resumes.  None: nothing is kept.
 
     Returns
     -------
@@ -374,9 +386,30 @@ def reproduce(
     cases = tuple(c for c in CASES if c in cases or c == "fault-free")
     seed_of = {p: task_seeds(p, seeds) for p in chosen}
     free_jobs = [(p, "fault-free", s, None) for p in chosen for s in seed_of[p]]
-    free = run_parallel(
-        _trial, free_jobs, workers=workers, progress=progress, label="fault-free runs"
-    )
+    store = None
+    if db is not None:
+        from swarmshaper.sweeps import ResultsDB
+
+        store = ResultsDB(db)
+
+    def runs_of(jobs: list[tuple[str, str, int, float | None]], label: str) -> list[dict]:
+        if store is None:
+            return run_parallel(_trial, jobs, workers=workers, progress=progress, label=label)
+        from swarmshaper.sweeps.run import stored_runs
+
+        tell = progress if callable(progress) else None
+        return stored_runs(
+            store,
+            "faults",
+            _trial,
+            [list(j) for j in jobs],
+            _describe,
+            workers=workers,
+            progress=tell,
+            label=label,
+        )
+
+    free = runs_of(free_jobs, "fault-free runs")
     t_med: dict[str, float | None] = {}
     t_max: dict[str, float] = {}
     for p in chosen:
@@ -402,7 +435,9 @@ def reproduce(
             elif c == "motors":
                 t = t_med[p] if t_med[p] is not None else t_max[p]
             jobs += [(p, c, s, t) for s in seed_of[p]]
-    faulty = run_parallel(_trial, jobs, workers=workers, progress=progress, label="fault runs")
+    faulty = runs_of(jobs, "fault runs")
+    if store is not None:
+        store.close()
     runs = free + faulty
     rows = []
     for p in chosen:

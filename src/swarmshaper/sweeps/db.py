@@ -94,6 +94,19 @@ class ResultsDB:
         """Keys of every finished trial (done or failed)."""
         return {r[0] for r in self.con.execute("SELECT key FROM trials")}
 
+    def summaries(self, keys: list[str]) -> dict[str, Any]:
+        """``{key: summary}`` of the given keys that the database holds as done."""
+        out: dict[str, Any] = {}
+        for a in range(0, len(keys), 500):
+            part = keys[a : a + 500]
+            marks = ",".join("?" * len(part))
+            for key, summary in self.con.execute(
+                f"SELECT key, summary FROM trials WHERE status = 'done' AND key IN ({marks})",
+                part,
+            ):
+                out[key] = json.loads(summary)
+        return out
+
     def write(self, row: dict[str, Any]) -> None:
         """One finished trial, in its own transaction."""
         with self.con:

@@ -16,7 +16,7 @@ from swarmshaper.errors import InputError, one_line
 from swarmshaper.sweeps.db import ResultsDB
 from swarmshaper.sweeps.study import Study, Trial
 
-__all__ = ["dask_client", "run_trial", "sweep"]
+__all__ = ["dask_client", "job_key", "run_trial", "stored_runs", "sweep"]
 
 Progress = Callable[[str, float, float], None]
 
@@ -148,20 +148,96 @@ def sweep(
         return counts
     if backend != "local":
         raise InputError("--backend", f"unknown backend '{backend}'; valid: local, dask")
+    for row in _local_results(run_trial, jobs, workers):
+        record(row)
+    return counts
+
+
+def _local_results(fn: Callable[[Any], Any], jobs: list[Any], workers: int):
+    """``fn(job)`` of every job as each ends: in this process with one worker,
+    else in a pool of ``workers`` processes with at most twice that in flight."""
     if workers == 1 or len(jobs) <= 1:
         for job in jobs:
-            record(run_trial(job))
-        return counts
+            yield fn(job)
+        return
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        pending = set()
         it = iter(jobs)
-        for job in itertools.islice(it, 2 * workers):
-            pending.add(pool.submit(run_trial, job))
+        pending = {pool.submit(fn, job) for job in itertools.islice(it, 2 * workers)}
         while pending:
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for f in finished:
-                record(f.result())
                 nxt = next(it, None)
                 if nxt is not None:
-                    pending.add(pool.submit(run_trial, nxt))
-    return counts
+                    pending.add(pool.submit(fn, nxt))
+                yield f.result()
+
+
+def _keyed(job: tuple[Callable[[Any], Any], str, Any]) -> tuple[str, Any, float, str]:
+    fn, key, payload = job
+    t0 = time.perf_counter()
+    result = fn(payload)
+    return key, result, time.perf_counter() - t0, socket.gethostname()
+
+
+def job_key(study: str, job: Any) -> str:
+    """A study job's key: SHA-256 of the study's name, the job (JSON) and the version."""
+    import hashlib
+    import json
+
+    from swarmshaper import __version__
+
+    text = json.dumps({"study": study, "job": job, "version": __version__}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def stored_runs(
+    db: ResultsDB,
+    study: str,
+    fn: Callable[[Any], dict[str, Any]],
+    jobs: list[Any],
+    describe: Callable[[Any], tuple[int, dict[str, Any]]],
+    *,
+    workers: int | None = None,
+    progress: Progress | None = None,
+    label: str = "trials",
+) -> list[dict[str, Any]]:
+    """``[fn(job) for job in jobs]`` kept in ``db``: jobs already there are read
+    back, the others run (``workers`` processes) and each result is written as
+    it ends, so a study killed mid-way resumes where it stopped.
+
+    ``fn`` must be a picklable module function whose result is JSON-able;
+    ``describe(job)`` gives the row's ``(seed, params)``.  An exception in
+    ``fn`` stops the study (finished rows stay).
+    """
+    keys = [job_key(study, job) for job in jobs]
+    held = db.summaries(keys)
+    todo = [(fn, k, j) for k, j in zip(keys, jobs, strict=True) if k not in held]
+    if progress is not None:
+        progress(label, 0, len(todo))
+    by_key = {k: j for k, j in zip(keys, jobs, strict=True)}
+    done = 0
+    for key, result, wall, host in _local_results(
+        _keyed, todo, workers or min(4, os.cpu_count() or 1)
+    ):
+        seed, params = describe(by_key[key])
+        result = json_roundtrip(result)
+        row = {"key": key, "seed": seed, "params": params, "status": "done"}
+        db.write({**row, "summary": result, "wall_s": wall, "host": host, "study": study})
+        held[key] = result
+        done += 1
+        if progress is not None:
+            progress(label, done, len(todo))
+    return [held[k] for k in keys]
+
+
+def json_roundtrip(value: Any) -> Any:
+    """``value`` as the database gives it back (so fresh and stored results agree;
+    numpy scalars become Python numbers)."""
+    import json
+
+    def plain(x: Any) -> Any:
+        if hasattr(x, "item"):
+            return x.item()
+        raise TypeError(f"not JSON-able: {type(x).__name__}")
+
+    return json.loads(json.dumps(value, sort_keys=True, default=plain))
