@@ -93,17 +93,21 @@ def fault_png(rows: list[dict[str, Any]], cases: list[str], titles: dict[str, st
 def main(argv: list[str] | None = None) -> None:
     from swarmshaper.experiments.faults import TITLES
 
-    ap = argparse.ArgumentParser(description="One fault figure from faults.json files.")
+    ap = argparse.ArgumentParser(
+        description="One fault figure from faults.json files (a protocol's row in a later "
+        "file replaces its row from an earlier one, in the earlier one's place)."
+    )
     ap.add_argument("files", nargs="+", type=Path)
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args(argv)
-    rows: list[dict[str, Any]] = []
+    rows: dict[str, dict[str, Any]] = {}
     cases: list[str] = []
     for f in a.files:
         d = json.loads(f.read_text())
-        rows += d["rows"]
+        for r in d["rows"]:
+            rows[r["protocol"]] = r
         cases += [c for c in d["setup"]["cases"] if c not in cases]
-    a.out.write_bytes(fault_png(rows, cases, TITLES))
+    a.out.write_bytes(fault_png(list(rows.values()), cases, TITLES))
 
 
 if __name__ == "__main__":
