@@ -122,10 +122,15 @@ def _scenario_for(protocol: str, seed: int):
     return thesis_scenario(protocol, seed=seed)
 
 
+#: shorter runs for Protocol 3.5.1 as written, which maps every group at every step
+#: (10 s of wall time for 2 s of the Section 3.6 case): 20 steps still decide at each
+_T_MAX = {"ch3-scalable": 0.2}
+
+
 @pytest.mark.parametrize("protocol", PROTOCOLS.names())
 def test_every_protocol_is_deterministic(protocol):
     sc = _scenario_for(protocol, 11)
-    sc = dataclasses.replace(sc, stop=dataclasses.replace(sc.stop, t_max=2.0))
+    sc = dataclasses.replace(sc, stop=dataclasses.replace(sc.stop, t_max=_T_MAX.get(protocol, 2.0)))
     a, b = run(sc), run(sc)
     assert _metrics_without_wall(a.metrics) == _metrics_without_wall(b.metrics)
     np.testing.assert_array_equal(a.recording.positions, b.recording.positions)
@@ -149,7 +154,7 @@ def test_every_protocol_is_deterministic(protocol):
 )
 def test_translation_invariance(protocol):
     sc = _scenario_for(protocol, 4)
-    sc = dataclasses.replace(sc, stop=dataclasses.replace(sc.stop, t_max=2.0))
+    sc = dataclasses.replace(sc, stop=dataclasses.replace(sc.stop, t_max=_T_MAX.get(protocol, 2.0)))
     base = run(sc)
     shift = np.array([1234.5, -987.25])
     moved = run(dataclasses.replace(sc, start=base.start + shift))

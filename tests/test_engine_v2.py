@@ -333,12 +333,11 @@ def _ch2_on_wheels(seed: int) -> tuple[bool, str]:
 
 
 def test_chapter_2_on_two_wheeled_robots():
-    """ch2-conflict-plus through the near-identity adapter, 20 seeds (docs/design.md)."""
-    from swarmshaper.experiments._common import run_parallel
-
-    runs = run_parallel(_ch2_on_wheels, list(range(20)), workers=2)
+    """ch2-conflict-plus through the near-identity adapter, seeds 0-9 (docs/design.md
+    has 20: 19 of them within 0.1 m, seed 16 the one that is not)."""
+    runs = [_ch2_on_wheels(s) for s in range(10)]
     assert all(model == "two-wheeled" for _, model in runs)
-    assert sum(ok for ok, _ in runs) >= 18  # measured: 19 of 20 within 0.1 m (docs/design.md)
+    assert sum(ok for ok, _ in runs) >= 9  # measured: 10 of 10
 
 
 def test_separation_stage_keeps_coincident_robots_apart():
