@@ -152,7 +152,7 @@ def test_reproduce_small(tmp_path):
         team_seeds=1,
         t_max=4.0,
         workers=1,
-        team_t_max=33.0,
+        team_t_max=12.0,  # the first growth wave (8 s) and the failure (10 s)
         video=False,  # the GIF is animate's, tested in test_animate.py
     )
     names = {p.name for p in paths}

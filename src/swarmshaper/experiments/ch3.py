@@ -167,13 +167,16 @@ def growth_scenario(
     Wave ``w`` arrives at ``first + w * every`` s; each robot is placed by
     ``join = { count, near = 18 m }``: within 18 m of a random member and at
     least 9 m from every robot, so it senses the patch it should extend.
+    Waves due after ``t_max`` are left out (a shorter run, for quick checks).
     """
     n = THESIS["n_robots"]
     sizes = [n // waves + (1 if w < n % waves else 0) for w in range(waves)]
     data = _base(protocol, n, seed, t_max, "t-max")
     data["name"] = "thesis-ch3-growth"
     data["events"] = [
-        {"t": first + w * every, "join": {"count": k, "near": 18.0}} for w, k in enumerate(sizes)
+        {"t": first + w * every, "join": {"count": k, "near": 18.0}}
+        for w, k in enumerate(sizes)
+        if first + w * every < t_max
     ]
     return scenario_from_dict(data)
 
