@@ -26,10 +26,6 @@ from test_mse import authors_grey
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data" / "mse" / "validation"
 SEEDS = 3
-# TEMPORARY while the study runs (removed with the data's commit)
-pytestmark = pytest.mark.skipif(
-    not (DATA / "octave_curves.json").is_file(), reason="validation data not written yet"
-)
 
 
 def _validate_module():
