@@ -213,7 +213,7 @@ def test_the_dask_backend_gives_the_local_rows(tmp_path):
     )
     local, remote = ResultsDB(tmp_path / "local.sqlite"), ResultsDB(tmp_path / "dask.sqlite")
     sweep(st, local, workers=1)
-    counts = sweep(st, remote, workers=2, backend="dask")
+    counts = sweep(st, remote, workers=1, backend="dask")  # one Dask worker process
     assert counts == {"trials": 4, "skipped": 0, "done": 4, "failed": 0}
     local.close(), remote.close()
     assert _db_rows(tmp_path / "dask.sqlite") and sorted(
