@@ -657,10 +657,9 @@ def sweep_cmd(
         if scheduler is not None and backend != "dask":
             raise InputError("--scheduler", "is for --backend dask")
         if backend == "dask":
-            from swarmshaper.sweeps.run import dask_client  # dask missing: refused here
+            from swarmshaper.sweeps.run import require_dask
 
-            if importlib.util.find_spec("distributed") is None:
-                dask_client(None, 1)
+            require_dask()
         st = load_study(study)
         db = ResultsDB(db_path)
     except InputError as e:
@@ -670,10 +669,6 @@ def sweep_cmd(
         counts = sweep(
             st, db, workers=workers, progress=update, backend=backend, scheduler=scheduler
         )
-    except InputError as e:
-        db.close()
-        close()
-        _fail_input(e)
     finally:
         close()
         db.close()

@@ -14,9 +14,9 @@ from typing import Any
 
 from swarmshaper.errors import InputError, one_line
 from swarmshaper.sweeps.db import ResultsDB
-from swarmshaper.sweeps.study import Study, Trial
+from swarmshaper.sweeps.study import Study, Trial, versioned_key
 
-__all__ = ["dask_client", "job_key", "run_trial", "stored_runs", "sweep"]
+__all__ = ["dask_client", "job_key", "require_dask", "run_trial", "stored_runs", "sweep"]
 
 Progress = Callable[[str, float, float], None]
 
@@ -50,6 +50,14 @@ def run_trial(job: tuple[Trial, str]) -> dict[str, Any]:
     }
 
 
+def require_dask() -> None:
+    """Refuse ``--backend dask`` when Dask's distributed scheduler is not installed."""
+    import importlib.util
+
+    if importlib.util.find_spec("distributed") is None:
+        raise InputError("--backend", "dask is not installed: pip install 'swarmshaper[dask]'")
+
+
 def dask_client(scheduler: str | None, workers: int, timeout: str = "10s") -> Any:
     """A ``distributed.Client``: on the cluster at ``scheduler``, or on a new
     ``LocalCluster`` of ``workers`` single-threaded processes bound to loopback.
@@ -60,12 +68,9 @@ def dask_client(scheduler: str | None, workers: int, timeout: str = "10s") -> An
         Dask is not installed (``--backend``), or the scheduler cannot be
         reached (``--scheduler``).
     """
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise InputError(
-            "--backend", "dask is not installed: pip install 'swarmshaper[dask]'"
-        ) from None
+    require_dask()
+    from distributed import Client, LocalCluster
+
     if scheduler is not None:
         try:
             return Client(scheduler, timeout=timeout)
@@ -180,14 +185,8 @@ def _keyed(job: tuple[Callable[[Any], Any], str, Any]) -> tuple[str, Any, float,
 
 
 def job_key(study: str, job: Any) -> str:
-    """A study job's key: SHA-256 of the study's name, the job (JSON) and the version."""
-    import hashlib
-    import json
-
-    from swarmshaper import __version__
-
-    text = json.dumps({"study": study, "job": job, "version": __version__}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()
+    """A study job's key: the study's name and the job (JSON), with the package version."""
+    return versioned_key({"study": study, "job": job})
 
 
 def stored_runs(

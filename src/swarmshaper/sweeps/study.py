@@ -99,17 +99,22 @@ def _seeds(value: Any) -> list[int]:
     return out
 
 
-def trial_key(raw: dict[str, Any], seed: int) -> str:
-    """The trial's key: SHA-256 of its canonical JSON with the package version."""
+def versioned_key(fields: dict[str, Any]) -> str:
+    """Hex SHA-256 of ``fields`` with the package version, as canonical JSON."""
     from swarmshaper import __version__
 
     text = json.dumps(
-        {"scenario": raw, "seed": int(seed), "version": __version__},
+        {**fields, "version": __version__},
         sort_keys=True,
         separators=(",", ":"),
         allow_nan=False,
     )
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def trial_key(raw: dict[str, Any], seed: int) -> str:
+    """The trial's key: its resolved scenario and seed, with the package version."""
+    return versioned_key({"scenario": raw, "seed": int(seed)})
 
 
 def study_from_dict(data: dict[str, Any], base_dir: str | Path = ".") -> Study:
