@@ -60,3 +60,27 @@ def cli_in_process(*args, cwd=None) -> CliResult:
         warnings.formatwarning(w.message, w.category, w.filename, w.lineno) for w in caught
     )
     return CliResult(code, out.getvalue(), text)
+
+
+# -- the Chapter 3 grain repair's cases (test_ch3_plus.py, test_ch3_anchored.py) --------
+
+
+@pytest.fixture(scope="module")
+def lattice():
+    """The Section 3.6 scalable formation, (3.26)."""
+    from swarmshaper.formations.scalable import ScalableFormation
+
+    return ScalableFormation.thesis_3_26()
+
+
+@pytest.fixture(scope="module")
+def rule(lattice):
+    """``ch3-scalable-plus``'s grain repair on it, with the variant's defaults."""
+    from swarmshaper.protocols.ch3_grain import GrainRule
+
+    return GrainRule(lattice, tolerance=0.5, site_weight=3.0, phase_width=2.5)
+
+
+def lattice_sites(lattice, coords) -> np.ndarray:
+    """Lattice sites from lattice coordinates (rows of ``coords``)."""
+    return np.asarray(coords, dtype=float) @ np.asarray(lattice.generators, dtype=float)

@@ -3,43 +3,29 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
+from conftest import lattice_sites
 
 from swarmshaper.build import build_simulation
 from swarmshaper.experiments.faults import task_scenario, with_case
-from swarmshaper.formations.scalable import ScalableFormation
-from swarmshaper.protocols.ch3_grain import GrainRule
 from swarmshaper.runner import result_of
 from swarmshaper.scenario import scenario_from_dict
 
 
-@pytest.fixture(scope="module")
-def lattice() -> ScalableFormation:
-    return ScalableFormation.thesis_3_26()
-
-
-@pytest.fixture(scope="module")
-def rule(lattice) -> GrainRule:
-    return GrainRule(lattice, tolerance=0.5, site_weight=3.0, phase_width=2.5)
-
-
-def _sites(lattice, coords) -> np.ndarray:
-    return np.asarray(coords, dtype=float) @ np.asarray(lattice.generators, dtype=float)
-
-
 def test_a_lone_phase_is_found_and_a_shared_one_is_not(lattice, rule):
-    on = _sites(lattice, [[1, 0], [0, 1], [-1, 1]])
-    lone = _sites(lattice, [[0, -1]]) + [4.0, 3.0]  # 5 m off the robot's lattice
+    on = lattice_sites(lattice, [[1, 0], [0, 1], [-1, 1]])
+    lone = lattice_sites(lattice, [[0, -1]]) + [4.0, 3.0]  # 5 m off the robot's lattice
     d = np.vstack([on, lone])
     assert rule.lone_still(d).tolist() == [False, False, False, True]
-    pair = np.vstack([on, lone, _sites(lattice, [[1, -1]]) + [4.0, 3.0]])  # two of that phase
+    pair = np.vstack(
+        [on, lone, lattice_sites(lattice, [[1, -1]]) + [4.0, 3.0]]
+    )  # two of that phase
     assert rule.lone_still(pair).tolist() == [False] * 5
     assert rule.lone_still(np.empty((0, 2))).size == 0
 
 
 def test_an_anchor_wins_the_grain_repair(lattice, rule):
-    on = _sites(lattice, [[1, 0], [0, 1], [-1, 1]])
-    lone = _sites(lattice, [[0, -1]]) + [4.0, 3.0]
+    on = lattice_sites(lattice, [[1, 0], [0, 1], [-1, 1]])
+    lone = lattice_sites(lattice, [[0, -1]]) + [4.0, 3.0]
     d = np.vstack([on, lone])
     assert rule.plan(d) is not None and not rule.plan(d)[2]  # no anchor: keeps its phase
     partners, desired, switched = rule.plan(d, anchors=np.array([False, False, False, True]))
@@ -47,7 +33,7 @@ def test_an_anchor_wins_the_grain_repair(lattice, rule):
     assert partners.tolist() == [4]  # its edge is to the anchor alone, an exact lattice vector
     np.testing.assert_allclose(rule.wrap(desired), 0.0, atol=1e-9)
     # the anchor in the robot's own phase: it stays, whatever the majority
-    d2 = np.vstack([on + [4.0, 3.0], _sites(lattice, [[0, -1]])])
+    d2 = np.vstack([on + [4.0, 3.0], lattice_sites(lattice, [[0, -1]])])
     partners, desired, switched = rule.plan(d2, anchors=np.array([False, False, False, True]))
     assert not switched and 4 in partners.tolist()
 

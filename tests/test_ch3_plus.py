@@ -4,28 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import lattice_sites
 
 from swarmshaper.engine.brain import BrainContext
 from swarmshaper.engine.simulation import Simulation
 from swarmshaper.experiments.ch3 import thesis_scenario
-from swarmshaper.formations.scalable import ScalableFormation
-from swarmshaper.protocols.ch3_grain import GrainRule
 from swarmshaper.protocols.ch3_scalable import PlusOptions, ScalablePlusProtocol
 from swarmshaper.protocols.ch3_signatures import displacement_signature, label_signature
-
-
-@pytest.fixture(scope="module")
-def lattice() -> ScalableFormation:
-    return ScalableFormation.thesis_3_26()
-
-
-@pytest.fixture(scope="module")
-def rule(lattice) -> GrainRule:
-    return GrainRule(lattice, tolerance=0.5, site_weight=3.0, phase_width=2.5)
-
-
-def _sites(lattice, coords) -> np.ndarray:
-    return np.asarray(coords, dtype=float) @ np.asarray(lattice.generators, dtype=float)
 
 
 def test_label_signature_is_order_free_and_per_row():
@@ -43,7 +28,7 @@ def test_label_signature_is_order_free_and_per_row():
 
 
 def test_wrap_and_bad_links(lattice, rule):
-    v = _sites(lattice, [[1, 0], [2, -1], [0, 1]])
+    v = lattice_sites(lattice, [[1, 0], [2, -1], [0, 1]])
     assert np.allclose(rule.wrap(v), 0.0)
     assert np.allclose(rule.wrap(v + [0.3, -0.2]), [0.3, -0.2])
     bad = rule.bad_links(np.vstack([v, v[0] + [3.0, 0.0], [[0.1, 0.0]]]))
@@ -51,17 +36,17 @@ def test_wrap_and_bad_links(lattice, rule):
 
 
 def test_grain_rule_keeps_a_robot_inside_its_patch(lattice, rule):
-    d = _sites(lattice, [[1, 0], [-1, 0], [0, 1], [0, -1], [1, -1]]) + 0.2
+    d = lattice_sites(lattice, [[1, 0], [-1, 0], [0, 1], [0, -1], [1, -1]]) + 0.2
     partners, desired, switched = rule.plan(d)
     assert not switched
     assert sorted(partners.tolist()) == [1, 2, 3, 4, 5]
-    assert np.allclose(desired, _sites(lattice, [[1, 0], [-1, 0], [0, 1], [0, -1], [1, -1]]))
+    assert np.allclose(desired, lattice_sites(lattice, [[1, 0], [-1, 0], [0, 1], [0, -1], [1, -1]]))
 
 
 def test_grain_rule_yields_to_the_phase_ahead(lattice, rule):
-    own = _sites(lattice, [[-1, 0], [0, -1]])
+    own = lattice_sites(lattice, [[-1, 0], [0, -1]])
     offset = 4.0 * np.array([np.cos(0.3), np.sin(0.3)])  # ahead: offset . e > 0
-    foreign = _sites(lattice, [[1, 0], [1, 1], [0, 1]]) + offset
+    foreign = lattice_sites(lattice, [[1, 0], [1, 1], [0, 1]]) + offset
     partners, desired, switched = rule.plan(np.vstack([own, foreign]))
     assert switched
     assert sorted(partners.tolist()) == [3, 4, 5]  # only the phase it joins
@@ -70,19 +55,19 @@ def test_grain_rule_yields_to_the_phase_ahead(lattice, rule):
     assert np.allclose(rule.wrap(site - offset), 0.0, atol=1e-9)
     assert np.hypot(*site) < 11.0
     # seen from the other side the offset is behind: that robot stays
-    back = rule.plan(np.vstack([_sites(lattice, [[1, 0], [0, 1]]), own - offset]))
+    back = rule.plan(np.vstack([lattice_sites(lattice, [[1, 0], [0, 1]]), own - offset]))
     assert back is not None and not back[2]
 
 
 def test_grain_rule_needs_support(rule, lattice):
     assert rule.plan(np.zeros((0, 2))) is None
-    assert rule.plan(_sites(lattice, [[1, 0]])) is None
+    assert rule.plan(lattice_sites(lattice, [[1, 0]])) is None
     scattered = np.array([[10.0, 3.0], [-4.0, 12.0], [7.0, -9.5]])
     assert rule.plan(scattered) is None
 
 
 def test_shared_site_one_of_the_pair_leaves(lattice, rule):
-    ring = _sites(lattice, [[1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], [-1, -1]])
+    ring = lattice_sites(lattice, [[1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], [-1, -1]])
     e = np.array([np.cos(0.3), np.sin(0.3)])
     ahead = rule.plan(np.vstack([ring, 0.1 * e]))
     behind = rule.plan(np.vstack([ring, -0.1 * e]))
