@@ -174,3 +174,43 @@ def test_reproduce_ch4_writes_every_file(tmp_path):
         assert p.stat().st_size > 0
     rows = (tmp_path / "teams.csv").read_text().splitlines()
     assert len(rows) == 1 + 6  # header + 2 teams x 3 variants
+
+
+def _random_decision(rng, m, D):
+    """Robot 0's groups with random distinct points per group (not always compact)."""
+    groups, decisions = [], []
+    own = int(rng.integers(m))
+    for _ in range(int(rng.integers(1, 4))):
+        size = int(rng.integers(1, min(m, 5) + 1))
+        members = np.concatenate([[0], rng.choice(np.arange(1, 9), size - 1, replace=False)])
+        others = rng.choice(np.setdiff1d(np.arange(m), [own]), size - 1, replace=False)
+        groups.append(members.astype(np.intp))
+        decisions.append(np.concatenate([[own], others]).astype(np.intp))
+    return groups, decisions
+
+
+def test_faithful_search_tables_match_the_reference_functions():
+    """The distance and unit-vector tables of ch4-arbitrary reproduce
+    is_compact_decision and cross_correlation (4.12), case by case."""
+    from swarmshaper.protocols.ch4_mapping import cross_correlation, is_compact_decision
+
+    prot = make_brain(thesis_scenario(1, "ch4-arbitrary"))
+    D = prot.D
+    m = D.shape[0]
+    rng = np.random.default_rng(3)
+    verdicts = []
+    for _ in range(300):
+        groups, decisions = _random_decision(rng, m, D)
+        got = prot._compact(list(zip(groups, decisions, strict=True)))
+        assert got == is_compact_decision(D, groups, decisions)
+        verdicts.append(got)
+    assert 0 < sum(verdicts) < len(verdicts)  # both verdicts exercised
+    for s in (2, 4, 5):
+        x = rng.normal(scale=10.0, size=(s, 2))
+        x[0] = 0.0
+        for _ in range(2):  # the second call reads the cached candidates
+            cand, j = prot._group_candidates(x)
+            assert cand.shape[0] > 0
+            picks = rng.choice(cand.shape[0], min(20, cand.shape[0]), replace=False)
+            ref = [cross_correlation(x, D[cand[c]]) for c in picks]
+            np.testing.assert_allclose(j[picks], ref, rtol=1e-12, atol=1e-12)

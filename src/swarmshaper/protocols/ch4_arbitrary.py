@@ -105,15 +105,23 @@ def _perms(s: int) -> np.ndarray:
     return np.array(list(itertools.permutations(range(s))), dtype=np.intp).reshape(-1, s)
 
 
+def _units(d: np.ndarray) -> np.ndarray:
+    """Unit vectors ``u[..., a, b]`` along ``d[..., a, :] - d[..., b, :]`` (0 where they coincide)."""
+    dd = d[..., :, None, :] - d[..., None, :, :]
+    nd = np.linalg.norm(dd, axis=-1)
+    return np.where(nd[..., None] > 0, dd / np.maximum(nd, 1e-300)[..., None], 0.0)
+
+
 def _j_scores(x: np.ndarray, dsets: np.ndarray) -> np.ndarray:
     """(4.12) J for many candidate point arrays ``dsets`` ``(c, s, 2)`` against ``x`` ``(s, 2)``."""
-    dx = x[:, None, :] - x[None, :, :]
-    nx = np.linalg.norm(dx, axis=-1)
-    ux = np.where(nx[..., None] > 0, dx / np.maximum(nx, 1e-300)[..., None], 0.0)
-    dd = dsets[:, :, None, :] - dsets[:, None, :, :]
-    nd = np.linalg.norm(dd, axis=-1)
-    ud = np.where(nd[..., None] > 0, dd / np.maximum(nd, 1e-300)[..., None], 0.0)
-    return np.einsum("abk,cabk->c", ux, ud)
+    return np.einsum("abk,cabk->c", _units(x), _units(dsets))
+
+
+#: formations up to this size keep their pairwise unit vectors and distances
+#: (at most 16 MB) so that (4.12) and Definition 4.3.2 become table look-ups
+_TABLE_POINTS = 1024
+#: at most this much per group size of pre-gathered candidate unit vectors
+_CACHE_BYTES = 32 * 2**20
 
 
 class Ch4Options(StrictModel):
@@ -156,6 +164,11 @@ class _Ch4Base(MapPointBrain):
         self.R = float(context.sensing_range)
         self._division: dict[int, list[tuple[int, ...]]] = {}
         self._perm_cache: dict[int, np.ndarray] = {}
+        self._exact: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        small = self.D.shape[0] <= _TABLE_POINTS
+        # the same floats _j_scores and is_compact_decision compute, once
+        self._unit = _units(self.D) if small else None
+        self._dist = np.linalg.norm(self.D[:, None] - self.D[None], axis=2) if small else None
 
     def division(self, size: int) -> list[tuple[int, ...]]:
         """U^size D (4.6), computed on first use: only sizes that groups take are built."""
@@ -248,11 +261,45 @@ class ArbitraryProtocol(_Ch4Base):
             return np.empty((0, s), dtype=np.intp), np.empty(0)
         sets_arr = np.asarray(sets, dtype=np.intp)
         if s <= EXACT_GROUP_SIZE:
-            perms = self._perms_of(s)
-            cand = sets_arr[:, perms].reshape(-1, s)
+            if s in self._exact:  # the candidates of a size never change: J is one product
+                cand, units = self._exact[s]
+                return cand, np.einsum("abk,cabk->c", _units(x), units)
+            cand = sets_arr[:, self._perms_of(s)].reshape(-1, s)
+            if self._unit is not None and cand.shape[0] * s * s * 16 <= _CACHE_BYTES:
+                units = self._unit[cand[:, :, None], cand[:, None, :]]
+                cand.flags.writeable = units.flags.writeable = False  # shared by every call
+                self._exact[s] = (cand, units)
         else:
             cand = np.array([self._assign(x, np.asarray(p)) for p in sets], dtype=np.intp)
-        return cand, _j_scores(x, self.D[cand])
+        return cand, self._j(x, cand)
+
+    def _j(self, x: np.ndarray, cand: np.ndarray) -> np.ndarray:
+        """(4.12) J of each candidate ``cand`` ``(c, s)`` (point indices) at ``x`` ``(s, 2)``."""
+        if self._unit is None:
+            return _j_scores(x, self.D[cand])
+        return np.einsum("abk,cabk->c", _units(x), self._unit[cand[:, :, None], cand[:, None, :]])
+
+    def _compact(self, decided: list[tuple[np.ndarray, np.ndarray]]) -> bool:
+        """Definition 4.3.2 (the anchor reading) of a decision, as
+        :func:`~swarmshaper.protocols.ch4_mapping.is_compact_decision` with
+        ``own = 0``, without its input checks and with the distance table."""
+        if self._dist is None:
+            return is_compact_decision(self.D, [g for g, _ in decided], [p for _, p in decided])
+        m = self.D.shape[0]
+        near = np.zeros(m, dtype=bool)
+        owns = []
+        for g, p in decided:
+            me = g == 0
+            owns.append(int(p[me][0]))
+            near[p[~me]] = True
+        for o in owns:
+            inside, outside = near.copy(), ~near
+            inside[o] = outside[o] = False
+            if inside.any() and outside.any():
+                row = self._dist[o]
+                if not row[outside].min() > row[inside].max():
+                    return False
+        return True
 
     def _assign(self, x: np.ndarray, pset: np.ndarray) -> np.ndarray:
         """Centred-residual assignment then pairwise swaps on J (large groups)."""
@@ -261,7 +308,7 @@ class ArbitraryProtocol(_Ch4Base):
         cost = ((xc[:, None, :] - dc[None, :, :]) ** 2).sum(-1)
         _, cols = linear_sum_assignment(cost)
         best = pset[cols]
-        score = _j_scores(x, self.D[best][None])[0]
+        score = self._j(x, best[None])[0]
         improved = True
         while improved:
             improved = False
@@ -269,7 +316,7 @@ class ArbitraryProtocol(_Ch4Base):
                 for b in range(a + 1, len(best)):
                     trial = best.copy()
                     trial[a], trial[b] = trial[b], trial[a]
-                    sc = _j_scores(x, self.D[trial][None])[0]
+                    sc = self._j(x, trial[None])[0]
                     if sc > score + 1e-12:
                         best, score, improved = trial, sc, True
         return best
@@ -291,8 +338,7 @@ class ArbitraryProtocol(_Ch4Base):
             order = np.lexsort((-j, -agree))
             chosen = None
             for c in order[: min(len(order), 64)]:
-                trial = [*decided, (g, cand[c])]
-                if is_compact_decision(self.D, [t[0] for t in trial], [t[1] for t in trial]):
+                if self._compact([*decided, (g, cand[c])]):
                     chosen = cand[c]
                     break
             decided.append((g, cand[order[0]] if chosen is None else chosen))

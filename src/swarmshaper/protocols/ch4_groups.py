@@ -517,20 +517,18 @@ def minimal_local_topology(points: np.ndarray, *, tie_rtol: float = 1e-9) -> lis
     g = pts.shape[0]
     if g < 2:
         return []
-    dist = _pairwise(pts)
+    # plain floats: the groups are small, and numpy's per-call cost dominated
+    dist = _pairwise(pts).tolist()
+    keep = 1.0 - tie_rtol
 
     @cache
     def leaves(members: tuple[int, ...]) -> frozenset[tuple[int, int]]:
         if len(members) == 2:
             return frozenset([members])
-        idx = np.asarray(members)
-        sub = dist[np.ix_(idx, idx)]
-        rows, cols = np.triu_indices(len(members), k=1)
-        lengths = sub[rows, cols]
-        longest = lengths.max()
+        pairs = [(dist[a][b], a, b) for k, a in enumerate(members) for b in members[k + 1 :]]
+        longest = max(length for length, _, _ in pairs)
         # first pair in lexicographic (row, col) order among the longest
-        p = int(np.flatnonzero(lengths >= longest * (1.0 - tie_rtol))[0])
-        a, b = members[rows[p]], members[cols[p]]
+        a, b = next((a, b) for length, a, b in pairs if length >= longest * keep)
         drop_b = tuple(v for v in members if v != b)  # E_1^1: remove x_k2
         drop_a = tuple(v for v in members if v != a)  # E_2^1: remove x_k1
         return leaves(drop_b) | leaves(drop_a)
