@@ -106,7 +106,7 @@ def _perms(s: int) -> np.ndarray:
 
 
 def _units(d: np.ndarray) -> np.ndarray:
-    """Unit vectors ``u[..., a, b]`` along ``d[..., a, :] - d[..., b, :]`` (0 where they coincide)."""
+    """Unit vectors ``u[..., a, b]`` along ``d[..., a, :] - d[..., b, :]`` (0 if they meet)."""
     dd = d[..., :, None, :] - d[..., None, :, :]
     nd = np.linalg.norm(dd, axis=-1)
     return np.where(nd[..., None] > 0, dd / np.maximum(nd, 1e-300)[..., None], 0.0)
