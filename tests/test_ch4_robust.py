@@ -70,3 +70,50 @@ def test_edge_law_is_an_option_of_the_plus_variant(law):
     raw = task_scenario("ch4-arbitrary-plus", 0)
     raw["protocol_options"] = {"edge_law": law}
     assert scenario_from_dict(raw).protocol_options.edge_law == law
+
+
+def _brain(**options):
+    from swarmshaper.build import make_brain
+
+    raw = task_scenario("ch4-arbitrary-robust", 0)
+    raw["protocol_options"] = options
+    return make_brain(scenario_from_dict(raw))
+
+
+def test_neighbour_refit_mends_points_that_no_placement_explains():
+    brain = _brain(neighbour_refit=0.5)
+    D = brain.D
+    rng = np.random.default_rng(5)
+    for own in range(D.shape[0]):
+        others = np.setdiff1d(np.arange(D.shape[0]), [own])
+        x = D[np.concatenate([[own], others])] - D[own] + rng.normal(scale=0.05, size=(8, 2))
+        x[0] = 0.0
+        right = others.copy()
+        # the neighbours seen as a translated copy of D: correct points are kept
+        np.testing.assert_array_equal(brain._refit_neighbours(x, own, right), right)
+        wrong = right.copy()
+        wrong[[0, 1, 2]] = wrong[[1, 2, 0]]  # a three-cycle of the neighbours' points
+        np.testing.assert_array_equal(brain._refit_neighbours(x, own, wrong), right)
+
+
+def test_neighbour_refit_switches_exactly_below_its_fraction():
+    D = _brain().D
+    own, right = 0, np.arange(1, 8)
+    x = D - D[own] + np.random.default_rng(1).normal(scale=3.0, size=D.shape)
+    x[0] = 0.0
+    wrong = right.copy()
+    wrong[[0, 1]] = wrong[[1, 0]]
+
+    def residual(p):
+        r = x - D[np.concatenate([[own], p])]
+        return float(((r - r.mean(axis=0)) ** 2).sum())
+
+    best = _brain(neighbour_refit=0.999)._refit_neighbours(x, own, wrong)
+    ratio = residual(best) / residual(wrong)
+    assert 0.0 < ratio < 0.999 and not np.array_equal(best, wrong)
+    below = _brain(neighbour_refit=ratio * 0.99)._refit_neighbours(x, own, wrong)
+    above = _brain(neighbour_refit=min(ratio * 1.01, 0.999))._refit_neighbours(x, own, wrong)
+    np.testing.assert_array_equal(below, wrong)
+    np.testing.assert_array_equal(above, best)
+    with pytest.raises(ValueError):
+        _brain(neighbour_refit=1.0)

@@ -147,6 +147,10 @@ class PlusOptions(StrictModel):
     #: sum, at most ``max_speed`` x R per second (the mean before)
     edge_law: Literal["mean", "sum"] = "mean"
     max_speed: float = Field(0.1, gt=0, le=1e6)
+    #: past the dwell, a kept robot refits its neighbours' points (its own
+    #: point kept) when that lowers its residual below this fraction of the
+    #: current one; 0 never refits
+    neighbour_refit: float = Field(0.0, ge=0, lt=1)
 
 
 class _Ch4Base(MapPointBrain):
@@ -477,6 +481,40 @@ class ArbitraryPlusProtocol(_Ch4Base):
         out[unknown[rows]] = free[cols]
         return out
 
+    def _refit_neighbours(self, x: np.ndarray, own: int, pts: np.ndarray) -> np.ndarray:
+        """The neighbours' points re-fitted around the robot's own (kept) point.
+
+        The translation-only residual of :func:`centred_fit`, minimised over
+        maps of the neighbours ``x[1:]`` into ``D - {own}`` by alternating the
+        best translation with an LSA, from the current points ``pts``.  The
+        refit replaces ``pts`` only if its residual is below
+        ``neighbour_refit`` times the current one: a robot that fitted a noisy
+        view differently from its neighbours keeps steering towards a
+        configuration they never take, and sees it.
+        """
+        if pts.size == 0:
+            return pts
+        D = self.D
+        free = np.setdiff1d(np.arange(D.shape[0]), [own])
+
+        def residual(p: np.ndarray) -> float:
+            r = x - D[np.concatenate([[own], p])]
+            return float(((r - r.mean(axis=0)) ** 2).sum())
+
+        cur = residual(pts)
+        best, val = pts, cur
+        for _ in range(4):
+            t = (x - D[np.concatenate([[own], best])]).mean(axis=0)
+            cost = ((x[1:, None, :] - t - D[free][None, :, :]) ** 2).sum(-1)
+            rows, cols = linear_sum_assignment(cost)
+            trial = np.empty_like(best)
+            trial[rows] = free[cols]
+            v = residual(trial)
+            if v >= val - 1e-12:
+                break
+            best, val = trial, v
+        return best if val < self.options.neighbour_refit * cur else pts
+
     def decide(self, view: LocalView, memory: Ch4Memory) -> Decision:
         x = local_points(view.displacements)
         lab = view.neighbour_ids.astype(np.int64)
@@ -516,6 +554,8 @@ class ArbitraryPlusProtocol(_Ch4Base):
             if self.gather and memory.lock_age < self.dwell:
                 des = np.zeros((lab.size, 2))  # keep contracting with the others
             else:
+                if self.options.neighbour_refit > 0.0:
+                    pts = self._refit_neighbours(x, own, pts)
                 des = self.D[pts] - self.D[own]
         changed = (
             own != memory.own
@@ -552,16 +592,18 @@ class ArbitraryPlusProtocol(_Ch4Base):
 
 
 class RobustOptions(PlusOptions):
-    """``ch4-arbitrary-robust`` options: the plus variant's, with the summed edge law."""
+    """``ch4-arbitrary-robust`` options: the plus variant's, with the summed
+    edge law and the neighbour refit."""
 
     edge_law: Literal["mean", "sum"] = "sum"
+    neighbour_refit: float = Field(0.5, ge=0, lt=1)
 
 
 @PROTOCOLS.register("ch4-arbitrary-robust")
 class ArbitraryRobustProtocol(ArbitraryPlusProtocol):
     """``ch4-arbitrary-plus`` for noisy sensors and failed motors (ours).
 
-    Two changes, each measured on its own in docs/RELIABILITY.md:
+    Three changes, each measured on its own in docs/RELIABILITY.md:
 
     1. **Filtered readings.**  The brain runs on what each robot's own
        alpha-beta tracker makes of its noisy displacement readings
@@ -589,6 +631,19 @@ class ArbitraryRobustProtocol(ArbitraryPlusProtocol):
        100-114 of the fault study's task (missed links and failed motors;
        0.1, 0.25 and 0.5 R/s reached 15, 14 and 9 of 15 under missed links,
        14 of 15 each under failed motors), not on the seeds it is reported on.
+
+    3. **The neighbour refit** (``neighbour_refit = 0.5``): past the dwell,
+       a robot refits its neighbours' points around its own kept point
+       (:meth:`_refit_neighbours`) and takes the refit when it halves the
+       residual of the points it holds.  Noise still splits a few locks: a
+       robot that fitted its view differently from the others keeps steering
+       towards a placement nobody else takes, its residual stays large (1,236
+       m^2 against 16.5 for the refit, seed 21 at 40 s) while the others'
+       vanish, and the team drifts apart.  Its own point is never changed, so
+       the refit cannot make a conflict; a full refit (the plus variant's
+       ``hysteresis = 0.5``) ended 8 of 27 noisy runs on seeds 100-126 in a
+       conflict, against 1 without it.
+       The fraction 0.5 was set before any run of the refit.
 
     What it assumes beyond ``ch4-arbitrary-plus``: a robot keeps, for each
     neighbour it tracks, an estimate of the displacement and its rate, from
