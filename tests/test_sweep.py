@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sqlite3
@@ -232,3 +233,43 @@ def test_scheduler_options_are_checked(tmp_path):
     with pytest.raises(InputError) as e:
         dask_client("tcp://127.0.0.1:1", 1, timeout="1s")
     assert e.value.field == "--scheduler" and "cannot reach" in e.value.problem
+
+
+def test_reproduce_ch2_kept_in_a_database_gives_the_same_statistics(tmp_path, monkeypatch):
+    from swarmshaper.experiments import ch2
+    from swarmshaper.sweeps.run import json_roundtrip
+
+    seeds = ch2.run_seeds(0, 2)
+    variants = ("ch2-conflict-plus",)
+    fresh = ch2.study_runs(seeds, variants=variants, workers=1)
+    db = tmp_path / "ch2.sqlite"
+    kept = ch2.study_runs(seeds, variants=variants, workers=1, db=db)
+
+    def timeless(rows):
+        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+    assert timeless(kept) == timeless(json_roundtrip(fresh))
+
+    def boom(job):
+        raise AssertionError(f"{job} ran again")
+
+    monkeypatch.setattr(ch2, "_one", boom)  # a rerun must read every run back
+    again = ch2.study_runs(seeds, variants=variants, workers=1, db=db)
+    assert again == kept
+    assert ch2._stats(timeless(again)) == ch2._stats(timeless(fresh))
+    con = sqlite3.connect(db)
+    rows = con.execute("SELECT seed, params, status FROM trials ORDER BY seed").fetchall()
+    con.close()
+    assert [(s, json.loads(p), st) for s, p, st in rows] == [
+        (s, {"protocol": "ch2-conflict-plus"}, "done") for s in sorted(seeds)
+    ]
+
+
+def test_reproduce_ch2_refuses_a_bad_db_before_any_run(tmp_path):
+    (tmp_path / "junk.sqlite").write_bytes(b"\x00\xff" * 600)
+    out = tmp_path / "out"
+    r = cli_in_process(
+        "reproduce", "ch2", "--runs", "1", "--out", str(out), "--db", str(tmp_path / "junk.sqlite")
+    )
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--db" in r.stderr
+    assert not out.exists()

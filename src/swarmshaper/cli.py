@@ -306,6 +306,25 @@ def replay_cmd(
     click.echo(f"wrote {one_line(path)}: {size / 1e6:.2f} MB")
 
 
+#: ``--db FILE`` of the studies that keep their runs in a results database
+_db_option = click.option(
+    "--db",
+    "db_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Keep every run in this results database as it ends (docs/sweeps.md); a rerun "
+    "reads back the runs it holds, so a killed study resumes.",
+)
+
+
+def _check_db(db_path: Path | None) -> None:
+    """Refuse a bad ``--db`` (not SQLite, a newer schema) before any run."""
+    if db_path is not None:
+        from swarmshaper.sweeps import ResultsDB
+
+        ResultsDB(db_path).close()
+
+
 @cli.group()
 def reproduce() -> None:
     """Regenerate a thesis chapter's simulation study."""
@@ -335,17 +354,26 @@ def reproduce() -> None:
     help="Root seed; runs get seeds from SeedSequence(seed).spawn.",
 )
 @click.option("--no-video", is_flag=True, help="Skip the short GIFs of the study's runs.")
-def reproduce_ch2(runs: int, out_dir: Path, seed: int, no_video: bool) -> None:
+@_db_option
+def reproduce_ch2(
+    runs: int, out_dir: Path, seed: int, no_video: bool, db_path: Path | None
+) -> None:
     """Section 2.4: Tables 2.1-2.2 beside the thesis's, Figures 2.2-2.4, statistics."""
     from swarmshaper.experiments.ch2 import reproduce
     from swarmshaper.outdir import check_out_dir
 
     try:
         check_out_dir(out_dir)
+        _check_db(db_path)
         close, update = _progress(True)
         try:
             paths = reproduce(
-                out_dir, runs=runs, root_seed=seed, progress=update, video=not no_video
+                out_dir,
+                runs=runs,
+                root_seed=seed,
+                progress=update,
+                video=not no_video,
+                db=db_path,
             )
         finally:
             close()
@@ -554,14 +582,7 @@ def _names(text: str | None) -> tuple[str, ...] | None:
     help="Comma-separated cases among noise, loss, missed, removal, motors "
     "(default: all; the fault-free runs always run).",
 )
-@click.option(
-    "--db",
-    "db_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Keep every run in this results database as it ends (docs/sweeps.md); a rerun "
-    "reads back the runs it holds, so a killed study resumes.",
-)
+@_db_option
 def reproduce_faults(
     out_dir: Path, seeds: int, protocols: str | None, cases: str | None, db_path: Path | None
 ) -> None:
@@ -590,10 +611,7 @@ def reproduce_faults(
         for c in picked or ():
             if c not in CASES:
                 raise InputError("--cases", f"unknown case '{c}'; valid: {', '.join(CASES[1:])}")
-        if db_path is not None:
-            from swarmshaper.sweeps import ResultsDB
-
-            ResultsDB(db_path).close()  # a bad --db is refused before any run
+        _check_db(db_path)
     except InputError as e:
         _fail_input(e)
     if chosen is not None and not chosen:

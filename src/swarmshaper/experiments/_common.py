@@ -26,6 +26,9 @@ def run_parallel(
     progress: bool | Progress | None = False,
     chunksize: int = 1,
     label: str = "trials",
+    db: Any = None,
+    study: str = "",
+    describe: Callable[[J], tuple[int, dict[str, Any]]] | None = None,
 ) -> list[Any]:
     """``[fn(job) for job in jobs]`` in worker processes, results in job order.
 
@@ -46,12 +49,37 @@ def run_parallel(
         Jobs sent to a worker at a time.
     label
         The phase name given to ``progress`` (which pool of trials this is).
+    db
+        An open :class:`~swarmshaper.sweeps.ResultsDB`, or None.  Given, the
+        trials go through :func:`~swarmshaper.sweeps.run.stored_runs`: those
+        it holds for ``study`` (same job, same package version) are read back,
+        the others run and are written as each ends, so a killed study
+        resumes.  Results then come back as the database gives them (JSON
+        types).  ``progress=True`` draws no bar of its own there.
+    study, describe
+        With ``db``: the study's name in the job keys, and ``describe(job)``,
+        the row's ``(seed, params)``.
 
     Returns
     -------
     list
         ``fn(job)`` of each job, in job order.
     """
+    if db is not None:
+        from swarmshaper.sweeps.run import stored_runs
+
+        if describe is None or not study:
+            raise ValueError("run_parallel: db needs a study name and describe")
+        return stored_runs(
+            db,
+            study,
+            fn,
+            [list(j) if isinstance(j, tuple) else j for j in jobs],
+            describe,
+            workers=workers,
+            progress=progress if callable(progress) else None,
+            label=label,
+        )
     workers = workers or min(4, os.cpu_count() or 1)
     bar = None
     tell = progress if callable(progress) else None

@@ -79,6 +79,49 @@ def _one(args: tuple[str, int]) -> dict[str, Any]:
     }
 
 
+def _describe(job: list[Any]) -> tuple[int, dict[str, Any]]:
+    """A study job's database row: its seed and its protocol."""
+    protocol, seed = job
+    return int(seed), {"protocol": protocol}
+
+
+def study_runs(
+    seeds: list[int],
+    *,
+    variants: tuple[str, ...] = VARIANTS,
+    workers: int | None = None,
+    progress: bool | Progress | None = False,
+    db: str | Path | None = None,
+) -> list[dict[str, Any]]:
+    """Every variant from every seed's start: one row of metrics a run.
+
+    ``db``: a results database (docs/sweeps.md) that keeps each run as it
+    ends and gives back the runs it holds (study ``"ch2"``), so a killed
+    study resumes.
+    """
+    jobs = [(p, s) for p in variants for s in seeds]
+    store = None
+    if db is not None:
+        from swarmshaper.sweeps import ResultsDB
+
+        store = ResultsDB(db)
+    try:
+        return run_parallel(
+            _one,
+            jobs,
+            workers=workers,
+            progress=progress,
+            chunksize=4,
+            label="Tables 2.1-2.2 runs",
+            db=store,
+            study="ch2",
+            describe=_describe,
+        )
+    finally:
+        if store is not None:
+            store.close()
+
+
 def _pct(values: list[float], q: float) -> float | None:
     return float(np.percentile(values, q)) if values else None
 
@@ -189,6 +232,7 @@ def reproduce(
     progress: bool | Progress | None = False,
     workers: int | None = None,
     video: bool = True,
+    db: str | Path | None = None,
 ) -> list[Path]:
     """Run the Section 2.4 study and write its tables and figures (and, with
     ``video``, a short GIF of each Figure 2.2 run).
@@ -206,6 +250,8 @@ def reproduce(
         callback told of the trials done (see ``run_parallel``).
     workers
         Worker processes (default: the number of CPUs, at most 4).
+    db
+        A results database that keeps every run (:func:`study_runs`).
 
     Returns
     -------
@@ -215,10 +261,7 @@ def reproduce(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     seeds = run_seeds(root_seed, runs)
-    jobs = [(p, s) for p in VARIANTS for s in seeds]
-    results = run_parallel(
-        _one, jobs, workers=workers, progress=progress, chunksize=4, label="Tables 2.1-2.2 runs"
-    )
+    results = study_runs(seeds, workers=workers, progress=progress, db=db)
     by: dict[str, list[dict[str, Any]]] = {p: [] for p in VARIANTS}
     for r in results:
         by[r["protocol"]].append(r)

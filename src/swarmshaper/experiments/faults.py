@@ -393,20 +393,15 @@ def reproduce(
         store = ResultsDB(db)
 
     def runs_of(jobs: list[tuple[str, str, int, float | None]], label: str) -> list[dict]:
-        if store is None:
-            return run_parallel(_trial, jobs, workers=workers, progress=progress, label=label)
-        from swarmshaper.sweeps.run import stored_runs
-
-        tell = progress if callable(progress) else None
-        return stored_runs(
-            store,
-            "faults",
+        return run_parallel(
             _trial,
-            [list(j) for j in jobs],
-            _describe,
+            jobs,
             workers=workers,
-            progress=tell,
+            progress=progress,
             label=label,
+            db=store,
+            study="faults",
+            describe=_describe,
         )
 
     free = runs_of(free_jobs, "fault-free runs")
