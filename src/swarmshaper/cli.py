@@ -463,20 +463,26 @@ def reproduce_ch3(out_dir: Path, runs: int, seeds: int, team_seeds: int, no_vide
     help="Also run random formations of 8, 20 and 50 robots with this many seeds.",
 )
 @click.option("--no-video", is_flag=True, help="Skip the short GIFs of the study's runs.")
-def reproduce_ch4(out_dir: Path, sweep_seeds: int, random_runs: int, no_video: bool) -> None:
+@_db_option
+def reproduce_ch4(
+    out_dir: Path, sweep_seeds: int, random_runs: int, no_video: bool, db_path: Path | None
+) -> None:
     """Section 4.5: both teams from the exact starts, Figures 4.2-4.7."""
     from swarmshaper.experiments.ch4 import random_study, reproduce
     from swarmshaper.outdir import check_out_dir
 
     try:
         check_out_dir(out_dir)
+        _check_db(db_path)
     except InputError as e:
         _fail_input(e)
     close, update = _progress(True)
     try:
-        paths = reproduce(out_dir, sweep_seeds=sweep_seeds, progress=update, video=not no_video)
+        paths = reproduce(
+            out_dir, sweep_seeds=sweep_seeds, progress=update, video=not no_video, db=db_path
+        )
         if random_runs:
-            paths += random_study(out_dir, runs=random_runs, progress=update)
+            paths += random_study(out_dir, runs=random_runs, progress=update, db=db_path)
     finally:
         close()
     for p in paths:
@@ -500,18 +506,20 @@ def reproduce_ch4(out_dir: Path, sweep_seeds: int, random_runs: int, no_video: b
     help="Random starts per scenario and avoidance method for the table.",
 )
 @click.option("--no-video", is_flag=True, help="Skip the short GIFs of the study's runs.")
-def reproduce_ch5(out_dir: Path, seeds: int, no_video: bool) -> None:
+@_db_option
+def reproduce_ch5(out_dir: Path, seeds: int, no_video: bool, db_path: Path | None) -> None:
     """Section 5.7: Scenarios 1-3 (Figs 5.9-5.17), cones vs barriers vs none, an escort."""
     from swarmshaper.experiments.ch5 import reproduce
     from swarmshaper.outdir import check_out_dir
 
     try:
         check_out_dir(out_dir)
+        _check_db(db_path)
     except InputError as e:
         _fail_input(e)
     close, update = _progress(True)
     try:
-        paths = reproduce(out_dir, seeds=seeds, progress=update, video=not no_video)
+        paths = reproduce(out_dir, seeds=seeds, progress=update, video=not no_video, db=db_path)
     finally:
         close()
     for p in paths:

@@ -3,19 +3,35 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import nullcontext
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Any, TypeVar
 
 J = TypeVar("J")
 
-__all__ = ["Progress", "report", "run_parallel", "save_figure", "save_video"]
+__all__ = ["Progress", "report", "results_db", "run_parallel", "save_figure", "save_video"]
 
 
 #: ``progress(phase, done, total)``: the callback a study reports its trials to
 Progress = Callable[[str, float, float], None]
+
+
+@contextmanager
+def results_db(path: str | Path | None) -> Iterator[Any]:
+    """The open :class:`~swarmshaper.sweeps.ResultsDB` at ``path`` (None: None),
+    closed on exit: what a study passes to :func:`run_parallel` as ``db``."""
+    if path is None:
+        yield None
+        return
+    from swarmshaper.sweeps import ResultsDB
+
+    store = ResultsDB(path)
+    try:
+        yield store
+    finally:
+        store.close()
 
 
 def run_parallel(

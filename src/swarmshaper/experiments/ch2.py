@@ -25,7 +25,13 @@ from typing import Any
 
 import numpy as np
 
-from swarmshaper.experiments._common import Progress, run_parallel, save_figure, save_video
+from swarmshaper.experiments._common import (
+    Progress,
+    results_db,
+    run_parallel,
+    save_figure,
+    save_video,
+)
 from swarmshaper.runner import run
 from swarmshaper.scenario import Scenario, scenario_from_dict
 
@@ -100,12 +106,7 @@ def study_runs(
     study resumes.
     """
     jobs = [(p, s) for p in variants for s in seeds]
-    store = None
-    if db is not None:
-        from swarmshaper.sweeps import ResultsDB
-
-        store = ResultsDB(db)
-    try:
+    with results_db(db) as store:
         return run_parallel(
             _one,
             jobs,
@@ -117,9 +118,6 @@ def study_runs(
             study="ch2",
             describe=_describe,
         )
-    finally:
-        if store is not None:
-            store.close()
 
 
 def _pct(values: list[float], q: float) -> float | None:

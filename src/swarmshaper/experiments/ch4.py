@@ -28,7 +28,13 @@ from typing import Any
 
 import numpy as np
 
-from swarmshaper.experiments._common import Progress, run_parallel, save_figure, save_video
+from swarmshaper.experiments._common import (
+    Progress,
+    results_db,
+    run_parallel,
+    save_figure,
+    save_video,
+)
 from swarmshaper.runner import run
 from swarmshaper.scenario import Scenario, scenario_from_dict
 
@@ -239,6 +245,18 @@ def _one_with_recording(args: tuple[int, str, float | None, int, float]):
     return out, res.recording
 
 
+def _describe_sweep(job: list[Any]) -> tuple[int, dict[str, Any]]:
+    """A Figure 4.7 job's database row: its seed and parameters."""
+    n, protocol, a, seed, t_max = job
+    return int(seed), {"n": n, "protocol": protocol, "activation_probability": a, "t_max": t_max}
+
+
+def _describe_random(job: list[Any]) -> tuple[int, dict[str, Any]]:
+    """A random-formation job's database row: its seed and parameters."""
+    n, protocol, seed, t_max = job
+    return int(seed), {"n": n, "protocol": protocol, "t_max": t_max}
+
+
 def reproduce(
     out_dir: str | Path,
     *,
@@ -249,9 +267,14 @@ def reproduce(
     progress: bool | Progress | None = False,
     workers: int | None = None,
     video: bool = True,
+    db: str | Path | None = None,
 ) -> list[Path]:
     """Run the Section 4.5 study; see the module docstring for the files written
-    (with ``video``, also a short GIF of team 1 under each protocol)."""
+    (with ``video``, also a short GIF of team 1 under each protocol).
+
+    ``db``: a results database (docs/sweeps.md) that keeps the Figure 4.7
+    sweep's runs (study ``"ch4-sweep"``); the four team runs, whose
+    recordings make the figures, always run."""
     from swarmshaper.analysis.plots import _plt, plot_objective_map, plot_paths
 
     out = Path(out_dir)
@@ -353,7 +376,17 @@ def reproduce(
         for a in sweep_probabilities
         for s in range(sweep_seeds)
     ]
-    sweep = run_parallel(_one, jobs, workers=workers, progress=progress, label="Figure 4.7 sweep")
+    with results_db(db) as store:
+        sweep = run_parallel(
+            _one,
+            jobs,
+            workers=workers,
+            progress=progress,
+            label="Figure 4.7 sweep",
+            db=store,
+            study="ch4-sweep",
+            describe=_describe_sweep,
+        )
     with open(out / "sweep.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(sweep[0]))
         w.writeheader()
@@ -452,13 +485,15 @@ def random_study(
     root_seed: int = 0,
     progress: bool | Progress | None = False,
     workers: int | None = None,
+    db: str | Path | None = None,
 ) -> list[Path]:
     """Random arbitrary formations of several sizes: success, path ratio, time.
 
     Seeds come from ``SeedSequence(root_seed).spawn(runs)``; run k of every
     variant and size uses the same seed.  The faithful protocols cost about
     13 ms per activation at n = 20 (minutes per run), so they run only at
-    ``faithful_sizes``.
+    ``faithful_sizes``.  ``db``: a results database that keeps every run
+    (study ``"ch4-random"``).
     """
     from swarmshaper.experiments.ch2 import run_seeds
 
@@ -472,9 +507,17 @@ def random_study(
         for s in seeds
         if p == "ch4-arbitrary-plus" or n in faithful_sizes
     ]
-    rows = run_parallel(
-        _one_random, jobs, workers=workers, progress=progress, label="random formations"
-    )
+    with results_db(db) as store:
+        rows = run_parallel(
+            _one_random,
+            jobs,
+            workers=workers,
+            progress=progress,
+            label="random formations",
+            db=store,
+            study="ch4-random",
+            describe=_describe_random,
+        )
     with open(out / "random.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()

@@ -33,7 +33,13 @@ from typing import Any
 
 import numpy as np
 
-from swarmshaper.experiments._common import Progress, run_parallel, save_figure, save_video
+from swarmshaper.experiments._common import (
+    Progress,
+    results_db,
+    run_parallel,
+    save_figure,
+    save_video,
+)
 
 __all__ = ["METHODS", "TEAMS", "avoidance_table", "reproduce", "team_scenario"]
 
@@ -89,6 +95,12 @@ def _metrics(job: tuple[str, str, int]) -> dict[str, Any]:
     return {"team": team, "method": method, "seed": seed, **{k: m[k] for k in keep}}
 
 
+def _describe(job: list[Any]) -> tuple[int, dict[str, Any]]:
+    """An avoidance-table job's database row: its seed, team and method."""
+    team, method, seed = job
+    return int(seed), {"team": team, "method": method}
+
+
 def avoidance_table(
     seeds: int = 20,
     methods: tuple[str, ...] = tuple(METHODS),
@@ -96,14 +108,24 @@ def avoidance_table(
     workers: int | None = None,
     progress: bool | Progress | None = False,
     teams: tuple[str, ...] | None = None,
+    db: str | Path | None = None,
 ) -> list[dict[str, Any]]:
     """One row per team (``teams``, default every one of :data:`TEAMS`) and
-    avoidance method over seeds ``0..seeds-1``."""
+    avoidance method over seeds ``0..seeds-1``.  ``db``: a results database
+    (docs/sweeps.md) that keeps every run (study ``"ch5-avoidance"``)."""
     teams = tuple(TEAMS) if teams is None else tuple(teams)
     jobs = [(t, m, s) for t in teams for m in methods for s in range(seeds)]
-    runs = run_parallel(
-        _metrics, jobs, workers=workers, progress=progress, label="avoidance table runs"
-    )
+    with results_db(db) as store:
+        runs = run_parallel(
+            _metrics,
+            jobs,
+            workers=workers,
+            progress=progress,
+            label="avoidance table runs",
+            db=store,
+            study="ch5-avoidance",
+            describe=_describe,
+        )
     rows = []
     for t in teams:
         for meth in methods:
@@ -241,9 +263,11 @@ def reproduce(
     workers: int | None = None,
     escort_run: bool = True,
     video: bool = True,
+    db: str | Path | None = None,
 ) -> list[Path]:
     """Write the Section 5.7 figures, the avoidance table and (``escort_run``) the
-    escort run; with ``video``, short GIFs of Scenario 1 and of the escort."""
+    escort run; with ``video``, short GIFs of Scenario 1 and of the escort.
+    ``db``: keeps the avoidance table's runs (:func:`avoidance_table`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -273,7 +297,7 @@ def reproduce(
         written += _run_figures(res, sc, f"{team}, seed 0, heading cones", out, names)
         if video and team == next(iter(TEAMS)):
             written.append(save_video(res.recording, out / f"{names[0]}.gif", sc.sensing.range))
-    rows = avoidance_table(seeds, methods, workers=workers, progress=progress)
+    rows = avoidance_table(seeds, methods, workers=workers, progress=progress, db=db)
     summary["avoidance"] = rows
     (out / "table_avoidance.md").write_text(_table_md(rows))
     written.append(out / "table_avoidance.md")

@@ -118,7 +118,7 @@ class ResultsDB:
                     int(row["seed"]),
                     json.dumps(row["params"], sort_keys=True),
                     row["status"],
-                    json.dumps(row["summary"], sort_keys=True),
+                    json.dumps(row["summary"]),
                     float(row["wall_s"]),
                     row["host"],
                     row["study"],

@@ -231,7 +231,8 @@ def stored_runs(
 
 def json_roundtrip(value: Any) -> Any:
     """``value`` as the database gives it back (so fresh and stored results agree;
-    numpy scalars become Python numbers)."""
+    numpy scalars become Python numbers, tuples lists; keys keep their order,
+    so tables built from stored rows keep their columns)."""
     import json
 
     def plain(x: Any) -> Any:
@@ -239,4 +240,4 @@ def json_roundtrip(value: Any) -> Any:
             return x.item()
         raise TypeError(f"not JSON-able: {type(x).__name__}")
 
-    return json.loads(json.dumps(value, sort_keys=True, default=plain))
+    return json.loads(json.dumps(value, default=plain))
