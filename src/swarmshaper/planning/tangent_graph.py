@@ -439,6 +439,114 @@ def _unwrap(iv: np.ndarray) -> list[tuple[float, float, bool]]:
     return arcs
 
 
+class _CircleEdges:
+    """Free tangent segments of one circle at a time (the lazy graph's edge generator).
+
+    Shared by the A* of :func:`shortest_path` (one circle when its first node is
+    expanded) and by :class:`~swarmshaper.planning.roadmap.Roadmap` (every circle
+    once), so both search the same graph.
+
+    Parameters
+    ----------
+    discs
+        ``(n, 3)`` all blocking discs.
+    node_discs
+        ``(m,)`` indices of the discs whose circles may carry the path.
+    usable
+        ``m`` interval sets: the usable arcs of each circle of ``node_discs``.
+    scale
+        Coordinate scale (m) of the tolerances.
+    """
+
+    def __init__(
+        self, discs: np.ndarray, node_discs: np.ndarray, usable: list[np.ndarray], scale: float
+    ) -> None:
+        self.node_discs = np.asarray(node_discs, dtype=int)
+        self.usable = usable
+        self.checker = SegmentChecker(discs, eps=1e-10 * scale)
+        self.shrink = 1e-8 * scale  # 100 times the checker's slack
+        self.horizon = _Horizon(discs, self.shrink)
+        self.nd = discs[self.node_discs]
+        self.node_tree = cKDTree(self.nd[:, :2]) if len(self.nd) else None
+        self.rmax = float(self.nd[:, 2].max()) if len(self.nd) else 0.0
+        self.look = _Usable(usable, tol=1e-12)
+
+    def segments(
+        self, k: int, done: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Free segments between circle ``k`` and every circle not ``done``.
+
+        Returns
+        -------
+        k2, t1, a1, t2, a2, p, q
+            Per segment: the other circle (position in ``node_discs``), the polar
+            angle and usable-arc id of each end on circle ``k`` (``t1``, ``a1``) and
+            on circle ``k2`` (``t2``, ``a2``), and the end points ``p`` (on ``k``)
+            and ``q`` (on ``k2``).
+        """
+        nd, node_discs, shrink = self.nd, self.node_discs, self.shrink
+        look, checker = self.look, self.checker
+        proofs, complete, (gap_plus, gap_minus) = self.horizon.proofs(
+            int(node_discs[k]), self.usable[k]
+        )
+        if complete:  # only circles within reach can end a free segment
+            reach = proofs[-1][0] + nd[k, 2] + self.rmax + shrink
+            others = np.sort(
+                np.asarray(self.node_tree.query_ball_point(nd[k, :2], reach), dtype=int)
+            )
+            others = others[~done[others] & (others != k)]
+        else:
+            others = np.flatnonzero(~done)
+            others = others[others != k]
+            if proofs and len(others):
+                # a circle beyond reach can only be met by a ray leaving through a gap:
+                # its tangent points on circle k lie within eps of bearing -/+ pi / 2
+                v = nd[others, :2] - nd[k, :2]
+                dist = np.hypot(v[:, 0], v[:, 1])
+                rsum = nd[k, 2] + nd[others, 2]
+                far = np.flatnonzero(dist > proofs[-1][0] + rsum + shrink)
+                beta = np.arctan2(v[far, 1], v[far, 0])
+                eps = np.arcsin(np.minimum(rsum[far] / dist[far], 1.0)) + 1e-9
+                up, down = beta - 0.5 * np.pi, beta + 0.5 * np.pi
+                seen = _meets(gap_plus, up - eps, up + eps) | _meets(
+                    gap_minus, down - eps, down + eps
+                )
+                keep = np.ones(len(others), dtype=bool)
+                keep[far[~seen]] = False
+                others = others[keep]
+        empty_i, empty_f = np.zeros(0, dtype=int), np.zeros(0)
+        nothing = (empty_i, empty_f, empty_i, empty_f, empty_i, np.zeros((0, 2)), np.zeros((0, 2)))
+        if len(others) == 0:
+            return nothing
+        th1, th2, _ = bitangents(nd[k], nd[others])
+        kk2 = np.repeat(others, 4)
+        t1, t2 = th1.ravel(), th2.ravel()
+        # cheap filters first, each on the survivors of the last (order is kept)
+        sel = np.flatnonzero(np.isfinite(t1))
+        a1 = look.lookup(np.full(len(sel), k), t1[sel])
+        sel, a1 = sel[a1 >= 0], a1[a1 >= 0]
+        if proofs and len(sel):
+            # signed length of each segment along tau(t1): drop those proved blocked
+            v = nd[kk2[sel], :2] - nd[k, :2]
+            ts = t1[sel]
+            tv = np.cos(ts) * v[:, 1] - np.sin(ts) * v[:, 0]
+            gone = np.zeros(len(sel), dtype=bool)
+            for reach, plus, minus in proofs:
+                inside = np.where(tv > 0, _inside(plus, ts), _inside(minus, ts))
+                gone |= (np.abs(tv) > reach + shrink) & inside
+            sel, a1 = sel[~gone], a1[~gone]
+        a2 = look.lookup(kk2[sel], t2[sel])
+        sel, a1, a2 = sel[a2 >= 0], a1[a2 >= 0], a2[a2 >= 0]
+        if len(sel) == 0:
+            return nothing
+        t1, t2, kk2 = t1[sel], t2[sel], kk2[sel]
+        p = nd[k, :2] + nd[k, 2] * np.column_stack([np.cos(t1), np.sin(t1)])
+        q = nd[kk2, :2] + nd[kk2, 2:3] * np.column_stack([np.cos(t2), np.sin(t2)])
+        free = checker.free(p, q, np.full(len(t1), node_discs[k]), node_discs[kk2])
+        f = np.flatnonzero(free)
+        return kk2[f], t1[f], a1[f], t2[f], a2[f], p[f], q[f]
+
+
 def shortest_path(
     start: np.ndarray,
     goal: np.ndarray,
@@ -479,14 +587,8 @@ def shortest_path(
     goal = np.asarray(goal, dtype=float)
     node_discs = np.asarray(node_discs, dtype=int)
     scale = float(np.max(np.abs(np.concatenate([discs.ravel(), start, goal])))) + 1.0
-    checker = SegmentChecker(discs, eps=1e-10 * scale)
-    shrink = 1e-8 * scale  # 100 times the checker's slack
-    horizon = _Horizon(discs, shrink)
-    nd = discs[node_discs]
-    node_tree = cKDTree(nd[:, :2]) if len(nd) else None
-    rmax = float(nd[:, 2].max()) if len(nd) else 0.0
-
-    look = _Usable(usable, tol=1e-12)
+    edges = _CircleEdges(discs, node_discs, usable, scale)
+    checker, nd, look = edges.checker, edges.nd, edges.look
 
     # node storage (0 = start, 1 = goal)
     xs: list[float] = [start[0], goal[0]]
@@ -542,57 +644,8 @@ def shortest_path(
             on_circle[k].append(u)
 
     def materialize(k: int) -> None:
-        proofs, complete, (gap_plus, gap_minus) = horizon.proofs(int(node_discs[k]), usable[k])
-        if complete:  # only circles within reach can end a free segment
-            reach = proofs[-1][0] + nd[k, 2] + rmax + shrink
-            others = np.sort(np.asarray(node_tree.query_ball_point(nd[k, :2], reach), dtype=int))
-            others = others[~done[others] & (others != k)]
-        else:
-            others = np.flatnonzero(~done)
-            others = others[others != k]
-            if proofs and len(others):
-                # a circle beyond reach can only be met by a ray leaving through a gap:
-                # its tangent points on circle k lie within eps of bearing -/+ pi / 2
-                v = nd[others, :2] - nd[k, :2]
-                dist = np.hypot(v[:, 0], v[:, 1])
-                rsum = nd[k, 2] + nd[others, 2]
-                far = np.flatnonzero(dist > proofs[-1][0] + rsum + shrink)
-                beta = np.arctan2(v[far, 1], v[far, 0])
-                eps = np.arcsin(np.minimum(rsum[far] / dist[far], 1.0)) + 1e-9
-                up, down = beta - 0.5 * np.pi, beta + 0.5 * np.pi
-                seen = _meets(gap_plus, up - eps, up + eps) | _meets(
-                    gap_minus, down - eps, down + eps
-                )
-                keep = np.ones(len(others), dtype=bool)
-                keep[far[~seen]] = False
-                others = others[keep]
-        if len(others):
-            th1, th2, _ = bitangents(nd[k], nd[others])
-            kk2 = np.repeat(others, 4)
-            t1, t2 = th1.ravel(), th2.ravel()
-            # cheap filters first, each on the survivors of the last (order is kept)
-            sel = np.flatnonzero(np.isfinite(t1))
-            a1 = look.lookup(np.full(len(sel), k), t1[sel])
-            sel, a1 = sel[a1 >= 0], a1[a1 >= 0]
-            if proofs and len(sel):
-                # signed length of each segment along tau(t1): drop those proved blocked
-                v = nd[kk2[sel], :2] - nd[k, :2]
-                ts = t1[sel]
-                tv = np.cos(ts) * v[:, 1] - np.sin(ts) * v[:, 0]
-                gone = np.zeros(len(sel), dtype=bool)
-                for reach, plus, minus in proofs:
-                    inside = np.where(tv > 0, _inside(plus, ts), _inside(minus, ts))
-                    gone |= (np.abs(tv) > reach + shrink) & inside
-                sel, a1 = sel[~gone], a1[~gone]
-            a2 = look.lookup(kk2[sel], t2[sel])
-            sel, a1, a2 = sel[a2 >= 0], a1[a2 >= 0], a2[a2 >= 0]
-            if len(sel):
-                t1, t2, kk2 = t1[sel], t2[sel], kk2[sel]
-                p = nd[k, :2] + nd[k, 2] * np.column_stack([np.cos(t1), np.sin(t1)])
-                q = nd[kk2, :2] + nd[kk2, 2:3] * np.column_stack([np.cos(t2), np.sin(t2)])
-                free = checker.free(p, q, np.full(len(t1), node_discs[k]), node_discs[kk2])
-                f = np.flatnonzero(free)
-                add_pairs(np.full(len(f), k), t1[f], a1[f], kk2[f], t2[f], a2[f], p[f], q[f])
+        k2, t1, a1, t2, a2, p, q = edges.segments(k, done)
+        add_pairs(np.full(len(k2), k), t1, a1, k2, t2, a2, p, q)
         add_goal_edges(k)
         done[k] = True
         n_done[0] += 1
