@@ -82,6 +82,8 @@ def _arc_edges(
         and the circle carrying them, as the lazy search's ``arc_next`` /
         ``arc_prev`` define them.
     """
+    if len(idx) == 0:
+        return idx, idx, np.zeros(0), idx
     g = arc_off[circ] + arcid
     t = np.where(theta < arc_lo[g] - 1e-9, theta + TWO_PI, theta)
     order = np.lexsort((idx, t, g))
