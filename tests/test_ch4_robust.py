@@ -117,3 +117,27 @@ def test_neighbour_refit_switches_exactly_below_its_fraction():
     np.testing.assert_array_equal(above, best)
     with pytest.raises(ValueError):
         _brain(neighbour_refit=1.0)
+
+
+def test_a_kept_robot_refits_only_on_a_view_of_the_whole_team():
+    from swarmshaper.engine.localview import LocalView
+    from swarmshaper.protocols.ch4_arbitrary import Ch4Memory
+
+    brain = _brain()  # ch4-arbitrary-robust: neighbour_refit 0.5 by default
+    D = brain.D
+    own, right = 2, np.setdiff1d(np.arange(8), [2])
+    disp = D[right] - D[own]  # the team in formation, seen from point 2
+    wrong = right.copy()
+    wrong[[0, 1, 2]] = wrong[[1, 2, 0]]
+    for seen, want in ((7, right), (6, wrong[:6])):
+        mem = Ch4Memory(
+            own=own,
+            labels=np.arange(7, dtype=np.int64),
+            points=wrong.astype(np.int64),
+            desired=D[wrong] - D[own],
+            locked=True,
+            lock_age=brain.dwell + 1,
+        )
+        brain.decide(LocalView.make(disp[:seen], neighbour_ids=np.arange(seen)), mem)
+        np.testing.assert_array_equal(mem.points, want)  # refit only with all 7 in sight
+        assert mem.own == own

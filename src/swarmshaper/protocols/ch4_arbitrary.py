@@ -554,7 +554,9 @@ class ArbitraryPlusProtocol(_Ch4Base):
             if self.gather and memory.lock_age < self.dwell:
                 des = np.zeros((lab.size, 2))  # keep contracting with the others
             else:
-                if self.options.neighbour_refit > 0.0:
+                # only on a view of the whole team: with robots out of sight, a
+                # refit can give a neighbour the point of a robot it cannot see
+                if self.options.neighbour_refit > 0.0 and x.shape[0] == self.D.shape[0]:
                     pts = self._refit_neighbours(x, own, pts)
                 des = self.D[pts] - self.D[own]
         changed = (
@@ -633,9 +635,12 @@ class ArbitraryRobustProtocol(ArbitraryPlusProtocol):
        14 of 15 each under failed motors), not on the seeds it is reported on.
 
     3. **The neighbour refit** (``neighbour_refit = 0.5``): past the dwell,
-       a robot refits its neighbours' points around its own kept point
-       (:meth:`_refit_neighbours`) and takes the refit when it halves the
-       residual of the points it holds.  Noise still splits a few locks: a
+       a robot that sees the whole team refits its neighbours' points around
+       its own kept point (:meth:`_refit_neighbours`) and takes the refit
+       when it halves the residual of the points it holds.  With robots out
+       of sight it never refits: a refit of a partial view can hand a
+       neighbour the point of a robot it cannot see (it did, in 2 of 100
+       fault-free runs, before this condition).  Noise still splits a few locks: a
        robot that fitted its view differently from the others keeps steering
        towards a placement nobody else takes, its residual stays large (1,236
        m^2 against 16.5 for the refit, seed 21 at 40 s) while the others'
