@@ -211,21 +211,7 @@ class Roadmap:
         self._arc_full = np.array([f for lst in arcs for _, _, f in lst], dtype=bool)
 
         # every circle's segments to the circles after it: each pair once
-        done = np.zeros(m, dtype=bool)
-        parts: list[tuple[np.ndarray, ...]] = []
-        for k in range(m):
-            k2, t1, a1, t2, a2, p, q = self._edges.segments(k, done)
-            done[k] = True
-            if len(k2):
-                parts.append((np.full(len(k2), k), k2, t1, t2, a1, a2, p, q))
-            if progress is not None:
-                progress(k + 1, m)
-        if parts:
-            k1, k2, t1, t2, a1, a2, p, q = (np.concatenate(c) for c in zip(*parts, strict=True))
-        else:
-            k1 = k2 = a1 = a2 = np.zeros(0, dtype=int)
-            t1 = t2 = np.zeros(0)
-            p = q = np.zeros((0, 2))
+        k1, k2, t1, a1, t2, a2, p, q = self._edges.all_segments(progress=progress)
         s = len(k1)
         # node 2e on circle k1[e], node 2e + 1 on circle k2[e]
         self._xy = np.empty((2 * s, 2))

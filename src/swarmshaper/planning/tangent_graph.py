@@ -546,6 +546,312 @@ class _CircleEdges:
         f = np.flatnonzero(free)
         return kk2[f], t1[f], a1[f], t2[f], a2[f], p[f], q[f]
 
+    def all_segments(
+        self, *, chunk: int = 512, progress: Callable[[int, int], None] | None = None
+    ) -> tuple[np.ndarray, ...]:
+        """Every free segment between two circles, each pair once (for a full graph).
+
+        The same candidates and tests as calling :meth:`segments` for every circle
+        in index order (circle ``k`` handling the circles after it), but the
+        horizon proofs, candidate filters and segment tests of ``chunk`` circles run
+        as one set of array operations.  Circles whose proof is incomplete at every
+        level (rays that may escape far, typically at the edge of the scene) go
+        through :meth:`segments` one at a time.
+
+        Returns
+        -------
+        k1, k2, t1, a1, t2, a2, p, q
+            As :meth:`segments`, with ``k1`` the circle of the first end.
+        """
+        m = len(self.nd)
+        parts: list[tuple[np.ndarray, ...]] = []
+        for lo in range(0, m, chunk):
+            rows = np.arange(lo, min(lo + chunk, m))
+            parts.extend(self._chunk_segments(rows))
+            if progress is not None:
+                progress(int(rows[-1]) + 1, m)
+        if not parts:
+            ei, ef = np.zeros(0, dtype=int), np.zeros(0)
+            return ei, ei, ef, ei, ef, ei, np.zeros((0, 2)), np.zeros((0, 2))
+        return tuple(np.concatenate(c) for c in zip(*parts, strict=True))
+
+    def _chunk_segments(self, ks: np.ndarray) -> list[tuple[np.ndarray, ...]]:
+        """:meth:`all_segments` for the circles ``ks`` (positions in ``node_discs``)."""
+        nd, hz, shrink = self.nd, self.horizon, self.shrink
+        out: list[tuple[np.ndarray, ...]] = []
+        ks = ks[[len(self.usable[k]) > 0 for k in ks]]  # no usable arc: no segment
+        if len(ks) == 0:
+            return out
+        done = np.zeros(len(nd), dtype=bool)
+
+        def fallback(k: int) -> None:
+            done[: k + 1] = True
+            done[k + 1 :] = False
+            k2, t1, a1, t2, a2, p, q = self.segments(int(k), done)
+            out.append((np.full(len(k2), k), k2, t1, a1, t2, a2, p, q))
+
+        if hz.tree is None:
+            for k in ks:
+                fallback(k)
+            return out
+        n_rows = len(ks)
+        row_key = 8.0 * np.arange(n_rows)  # interval sets of row i live in [8 i, 8 i + 2 pi]
+        # widened usable arcs (the targets of :meth:`_Horizon.proofs`), keyed by row
+        tgt = [np.clip(np.asarray(self.usable[k]) + [-1e-9, 1e-9], 0.0, TWO_PI) for k in ks]
+        t_row = np.repeat(np.arange(n_rows), [len(t) for t in tgt])
+        t_lo, t_hi = _merge_keyed(
+            np.concatenate(tgt)[:, 0] + row_key[t_row], np.concatenate(tgt)[:, 1] + row_key[t_row]
+        )
+        own = self.node_discs[ks]
+        c, r = nd[ks, :2], nd[ks, 2]
+        kq = min(hz.levels[-1] + 1, len(hz.discs))
+        dist, idx = hz.tree.query(c, k=kq)
+        dist, idx = dist.reshape(n_rows, kq), idx.reshape(n_rows, kq)
+        rho = hz.discs[idx, 2] - shrink
+        v = hz.discs[idx, :2] - c[:, None, :]
+        phi = np.arctan2(v[..., 1], v[..., 0])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a_out = np.arccos(np.clip((r[:, None] - rho) / dist, -1.0, 1.0))
+            a_in = np.arccos(np.clip((r[:, None] + rho) / dist, -1.0, 1.0))
+        ok = (idx != own[:, None]) & (rho > 0) & (dist > 0) & (a_out > a_in)
+        col = np.broadcast_to(np.arange(kq), (n_rows, kq))
+        pending = np.ones(n_rows, dtype=bool)
+        complete = np.zeros(n_rows, dtype=bool)
+        reach_last = np.zeros(n_rows)
+        proofs: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        for level in hz.levels:
+            mcol = min(level + 1, kq)
+            sel = ok & (col < mcol) & pending[:, None]
+            rr = np.broadcast_to(np.arange(n_rows)[:, None], sel.shape)[sel]
+            ph, ao, ai = phi[sel], a_out[sel], a_in[sel]
+            plus = _keyed_wrap(ph - ao, ph - ai, row_key[rr])
+            minus = _keyed_wrap(ph + ai, ph + ao, row_key[rr])
+            reach = dist[:, mcol - 1].copy()
+            proofs.append((reach, *plus, *minus))
+            reach_last[pending] = reach[pending]
+            # complete: every target arc inside one block of plus and of minus
+            t_r = np.floor(t_lo / 8.0).astype(int)
+            cov = _covers(*plus, t_lo, t_hi) & _covers(*minus, t_lo, t_hi)
+            bad = np.zeros(n_rows, dtype=bool)
+            bad[t_r[~cov]] = True
+            now = pending & ~bad
+            complete |= now
+            pending &= ~now
+            if mcol == kq or not pending.any():
+                break
+        cand: list[tuple[np.ndarray, np.ndarray]] = []  # (row, other circle) pairs
+        rows = np.flatnonzero(complete)
+        if len(rows):
+            # circles after k within reach (the complete branch of segments())
+            ball = self.node_tree.query_ball_point(
+                c[rows], reach_last[rows] + r[rows] + self.rmax + shrink
+            )
+            cnt = np.array([len(b) for b in ball], dtype=int)
+            if cnt.sum():
+                prow = np.repeat(rows, cnt)
+                k2 = np.concatenate([np.asarray(b, dtype=int) for b in ball if len(b)])
+                keep = k2 > ks[prow]
+                cand.append((prow[keep], k2[keep]))
+        rows = np.flatnonzero(~complete)
+        if len(rows):
+            # the other branch: every circle after k, but one beyond reach only if a ray
+            # leaving through a gap of the last proof can meet it (bearing -/+ pi / 2)
+            _, p_lo, p_hi, m_lo, m_hi = proofs[-1]
+            g_plus = _keyed_gaps(t_lo, t_hi, p_lo, p_hi, row_key[rows])
+            g_minus = _keyed_gaps(t_lo, t_hi, m_lo, m_hi, row_key[rows])
+            n = len(nd)
+            for s0 in range(0, len(rows), 64):
+                rs = rows[s0 : s0 + 64]
+                cnt = n - 1 - ks[rs]
+                prow = np.repeat(rs, cnt)
+                k2 = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+                k2 += np.repeat(ks[rs] + 1, cnt)
+                v = nd[k2, :2] - c[prow]
+                dist_c = np.hypot(v[:, 0], v[:, 1])
+                rsum = r[prow] + nd[k2, 2]
+                far = np.flatnonzero(dist_c > reach_last[prow] + rsum + shrink)
+                beta = np.arctan2(v[far, 1], v[far, 0])
+                eps = np.arcsin(np.minimum(rsum[far] / dist_c[far], 1.0)) + 1e-9
+                up, down = beta - 0.5 * np.pi, beta + 0.5 * np.pi
+                key = row_key[prow[far]]
+                seen = _meets_keyed(*g_plus, up - eps, up + eps, key) | _meets_keyed(
+                    *g_minus, down - eps, down + eps, key
+                )
+                keep = np.ones(len(prow), dtype=bool)
+                keep[far[~seen]] = False
+                cand.append((prow[keep], k2[keep]))
+        if not cand:
+            return out
+        prow = np.concatenate([cr for cr, _ in cand])
+        k2 = np.concatenate([ck for _, ck in cand])
+        step = 50000  # candidate pairs at a time: bounds the arrays
+        for s0 in range(0, len(prow), step):
+            seg = self._candidates(prow[s0 : s0 + step], ks, k2[s0 : s0 + step], proofs, row_key)
+            out.append(seg)
+        return out
+
+    def _candidates(
+        self,
+        prow: np.ndarray,
+        ks: np.ndarray,
+        k2: np.ndarray,
+        proofs: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
+        row_key: np.ndarray,
+    ) -> tuple[np.ndarray, ...]:
+        """Free tangent segments of candidate pairs (row ``prow`` of ``ks``, circle ``k2``).
+
+        The filters of :meth:`segments` in the same order: tangent exists, usable at
+        the first end, not proved blocked by any level, usable at the second end,
+        then the exact segment test.
+        """
+        nd, shrink, look = self.nd, self.shrink, self.look
+        k1 = ks[prow]
+        th1, th2 = _pair_bitangents(nd[k1], nd[k2])
+        prow, k1, k2 = np.repeat(prow, 4), np.repeat(k1, 4), np.repeat(k2, 4)
+        t1, t2 = th1.ravel(), th2.ravel()
+        sel = np.flatnonzero(np.isfinite(t1))
+        a1 = look.lookup(k1[sel], t1[sel])
+        sel, a1 = sel[a1 >= 0], a1[a1 >= 0]
+        vv = nd[k2[sel], :2] - nd[k1[sel], :2]
+        ts = t1[sel]
+        tv = np.cos(ts) * vv[:, 1] - np.sin(ts) * vv[:, 0]
+        key = row_key[prow[sel]] + ts
+        gone = np.zeros(len(sel), dtype=bool)
+        for reach, p_lo, p_hi, m_lo, m_hi in proofs:
+            inside = np.where(
+                tv > 0, _inside_keyed(p_lo, p_hi, key), _inside_keyed(m_lo, m_hi, key)
+            )
+            gone |= (np.abs(tv) > reach[prow[sel]] + shrink) & inside
+        sel, a1 = sel[~gone], a1[~gone]
+        a2 = look.lookup(k2[sel], t2[sel])
+        sel, a1, a2 = sel[a2 >= 0], a1[a2 >= 0], a2[a2 >= 0]
+        t1, t2, k1, k2 = t1[sel], t2[sel], k1[sel], k2[sel]
+        p = nd[k1, :2] + nd[k1, 2:3] * np.column_stack([np.cos(t1), np.sin(t1)])
+        q = nd[k2, :2] + nd[k2, 2:3] * np.column_stack([np.cos(t2), np.sin(t2)])
+        free = np.zeros(len(t1), dtype=bool)
+        step = 20000  # bounds the checker's sample arrays
+        for s0 in range(0, len(t1), step):
+            sl = slice(s0, s0 + step)
+            free[sl] = self.checker.free(
+                p[sl], q[sl], self.node_discs[k1[sl]], self.node_discs[k2[sl]]
+            )
+        f = np.flatnonzero(free)
+        return k1[f], k2[f], t1[f], a1[f], t2[f], a2[f], p[f], q[f]
+
+
+def _merge_keyed(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Union of closed intervals (as :func:`~swarmshaper.planning.discs._merge`, ``tol=0``).
+
+    Keys offset by 8 per row keep each row's intervals apart, so one sort merges
+    every row's set at once.  Returns the sorted block starts and ends.
+    """
+    if len(lo) == 0:
+        return np.zeros(0), np.zeros(0)
+    order = np.argsort(lo, kind="stable")
+    lo, hi = lo[order], hi[order]
+    ends = np.maximum.accumulate(hi)
+    new = np.empty(len(lo), dtype=bool)
+    new[0] = True
+    new[1:] = lo[1:] > ends[:-1]
+    first = np.flatnonzero(new)
+    last = np.r_[first[1:] - 1, len(lo) - 1]
+    return lo[first], ends[last]
+
+
+def _keyed_wrap(lo: np.ndarray, hi: np.ndarray, key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Arcs ``[lo, hi]`` (``hi - lo < 2 pi``) of rows ``key``, wrapped and merged (keyed)."""
+    w = _wrap_intervals(lo, hi)
+    kk = np.concatenate([key, key[np.mod(lo, TWO_PI) + (hi - lo) > TWO_PI]])
+    return _merge_keyed(w[:, 0] + kk, w[:, 1] + kk)
+
+
+def _covers(b_lo: np.ndarray, b_hi: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Whether each keyed interval ``[lo, hi]`` lies inside one merged block."""
+    if len(b_lo) == 0:
+        return np.zeros(len(lo), dtype=bool)
+    pos = np.searchsorted(b_lo, lo, side="right") - 1
+    posc = np.clip(pos, 0, None)
+    return (pos >= 0) & (b_hi[posc] >= hi)
+
+
+def _inside_keyed(b_lo: np.ndarray, b_hi: np.ndarray, key: np.ndarray) -> np.ndarray:
+    """Whether each keyed angle lies strictly inside a merged block (as :func:`_inside`)."""
+    if len(b_lo) == 0:
+        return np.zeros(len(key), dtype=bool)
+    pos = np.searchsorted(b_lo, key, side="right") - 1
+    posc = np.clip(pos, 0, None)
+    return (pos >= 0) & (key > b_lo[posc]) & (key < b_hi[posc])
+
+
+def _keyed_gaps(
+    t_lo: np.ndarray, t_hi: np.ndarray, b_lo: np.ndarray, b_hi: np.ndarray, rows: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Closed cover of ``target \\ blocks`` for the rows whose keys start at ``rows``.
+
+    The complement of the merged blocks within each row ``[8 i, 8 i + 2 pi]`` is
+    taken closed (a superset of the open complement, so more far circles stay
+    candidates, which is safe), then intersected with the target arcs.
+    """
+    # complement pieces: from each row start or block end to the next block start or row end
+    starts = np.concatenate([rows, b_hi])
+    b_row = np.floor(b_lo / 8.0) * 8.0
+    nxt = np.searchsorted(b_lo, starts, side="left")  # first block starting at or after
+    nxtc = np.minimum(nxt, max(len(b_lo) - 1, 0))
+    row_of = np.floor(starts / 8.0) * 8.0
+    same = (nxt < len(b_lo)) & (b_row[nxtc] == row_of) if len(b_lo) else np.zeros(len(starts), bool)
+    ends = np.where(same, b_lo[nxtc] if len(b_lo) else 0.0, row_of + TWO_PI)
+    c_lo, c_hi = _merge_keyed(starts, np.maximum(ends, starts))
+    # intersect with the target arcs (both sorted, disjoint)
+    if len(c_lo) == 0 or len(t_lo) == 0:
+        return np.zeros(0), np.zeros(0)
+    i0 = np.searchsorted(c_hi, t_lo, side="left")
+    i1 = np.searchsorted(c_lo, t_hi, side="right")
+    cnt = np.maximum(i1 - i0, 0)
+    ti = np.repeat(np.arange(len(t_lo)), cnt)
+    ci = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt) + np.repeat(i0, cnt)
+    lo = np.maximum(t_lo[ti], c_lo[ci])
+    hi = np.minimum(t_hi[ti], c_hi[ci])
+    ok = hi >= lo
+    return _merge_keyed(lo[ok], hi[ok])
+
+
+def _meets_keyed(
+    g_lo: np.ndarray, g_hi: np.ndarray, lo: np.ndarray, hi: np.ndarray, key: np.ndarray
+) -> np.ndarray:
+    """:func:`_meets` for keyed sets: does arc ``[lo, hi]`` of row ``key`` meet its blocks."""
+    if len(g_lo) == 0:
+        return np.zeros(len(lo), dtype=bool)
+    lo0 = np.mod(lo, TWO_PI)
+    hi0 = lo0 + (hi - lo)
+
+    def meets(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        pos = np.searchsorted(g_hi, a, side="left")  # first block ending at or after a
+        posc = np.minimum(pos, len(g_lo) - 1)
+        return (pos < len(g_lo)) & (g_lo[posc] <= b)
+
+    first = meets(key + lo0, key + np.minimum(hi0, TWO_PI))
+    return first | ((hi0 > TWO_PI) & meets(key, key + hi0 - TWO_PI))
+
+
+def _pair_bitangents(d1: np.ndarray, d2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`bitangents` for pairs of discs ``d1[i], d2[i]`` (the same arithmetic)."""
+    v = d2[:, :2] - d1[:, :2]
+    d = np.hypot(v[:, 0], v[:, 1])
+    beta = np.arctan2(v[:, 1], v[:, 0])
+    th1 = np.full((len(d2), 4), np.nan)
+    th2 = np.full((len(d2), 4), np.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for s, cols in ((1.0, (0, 1)), (-1.0, (2, 3))):
+            cosg = (d1[:, 2] - s * d2[:, 2]) / d
+            ok = (d > 0) & (np.abs(cosg) <= 1.0)
+            g = np.arccos(np.clip(cosg, -1.0, 1.0))
+            for sign, col in zip((1.0, -1.0), cols, strict=True):
+                a = beta + sign * g
+                th1[:, col] = np.where(ok, np.mod(a, TWO_PI), np.nan)
+                shift = 0.0 if s > 0 else np.pi
+                th2[:, col] = np.where(ok, np.mod(a + shift, TWO_PI), np.nan)
+    return th1, th2
+
 
 def shortest_path(
     start: np.ndarray,
