@@ -561,6 +561,102 @@ def _names(text: str | None) -> tuple[str, ...] | None:
     return tuple(x.strip() for x in text.split(",") if x.strip())
 
 
+@reproduce.command("peers", short_help="Mean-shift exploration beside ours on shapes.")
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("out/peers"),
+    show_default=True,
+    help="Folder (created) for peers.md, peers.json, the curves, snapshots and GIFs.",
+)
+@click.option(
+    "--sizes",
+    default="50,100,300,1000",
+    show_default=True,
+    metavar="N,N,...",
+    help="Comma-separated team sizes.",
+)
+@click.option(
+    "--seeds",
+    type=click.IntRange(1, 10_000),
+    default=10,
+    show_default=True,
+    help="Starts per shape, size and method.",
+)
+@click.option(
+    "--shapes",
+    default=None,
+    metavar="NAMES",
+    help="Comma-separated shapes among snow, starfish, R, O, B (published) and star, "
+    "crescent (ours); default all seven with --code, ours alone without it.",
+)
+@click.option(
+    "--methods",
+    default=None,
+    metavar="NAMES",
+    help="Comma-separated methods among mse, centralised, ch2-conflict-plus, "
+    "ch2-most-neighbour-plus, region-growth (default: all).",
+)
+@click.option(
+    "--code",
+    type=click.Path(exists=True, path_type=Path),
+    default=None,
+    envvar="SWARMSHAPER_MSE_CODE",
+    help="The authors' Shape-assembly-code (a folder or a bare git directory), for the "
+    "published shapes; default $SWARMSHAPER_MSE_CODE.",
+)
+@click.option("--no-video", is_flag=True, help="Skip the GIF of each method.")
+@_db_option
+def reproduce_peers(
+    out_dir: Path,
+    sizes: str,
+    seeds: int,
+    shapes: str | None,
+    methods: str | None,
+    code: Path | None,
+    no_video: bool,
+    db_path: Path | None,
+) -> None:
+    """Issue 19's study: mse, the centralised assignment, the Chapter 2 plus variants
+    and the region growth on the published shapes and two of ours (docs/peers.md)."""
+    from swarmshaper.experiments.peers import METHODS, reproduce
+    from swarmshaper.outdir import check_out_dir
+
+    try:
+        check_out_dir(out_dir)
+        _check_db(db_path)
+        ns = []
+        for v in _names(sizes) or ():
+            if not v.isdigit() or not 3 <= int(v) <= 100_000:
+                raise InputError("--sizes", f"'{v}' is not a team size from 3 to 100000")
+            ns.append(int(v))
+        if not ns:
+            raise InputError("--sizes", "give at least one team size")
+        chosen = _names(methods)
+        if chosen is not None and not chosen:
+            raise InputError("--methods", "name at least one method")
+        close, update = _progress(True)
+        try:
+            paths = reproduce(
+                out_dir,
+                sizes=tuple(ns),
+                seeds=seeds,
+                shapes=_names(shapes),
+                methods=tuple(METHODS) if chosen is None else chosen,
+                code=code,
+                video=not no_video,
+                progress=update,
+                db=db_path,
+            )
+        finally:
+            close()
+    except InputError as e:
+        _fail_input(e)
+    for p in paths:
+        click.echo(f"wrote {p}")
+
+
 @reproduce.command("faults", short_help="Every protocol on its chapter's task under faults.")
 @click.option(
     "--out",
