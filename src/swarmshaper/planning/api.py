@@ -58,7 +58,7 @@ from swarmshaper.planning.discs import (
     filter_discs,
     neighbour_lists,
     touching_pairs,
-    uncovered_arcs,
+    uncovered_arcs_all,
     unique_discs,
 )
 from swarmshaper.planning.follow import FollowResult, follow_path
@@ -247,7 +247,7 @@ def plan(
     d = d_all[kept]
     comps = connected_components(d, tol=tol)
     nbrs = neighbour_lists(d)
-    usable = [uncovered_arcs(d, i, nbrs[i]) for i in range(len(d))]
+    usable = uncovered_arcs_all(d, nbrs)  # uncovered_arcs of each disc, at once
     clusters = tuple(tuple(int(kept[v]) for v in comp) for comp in comps)
     wall = separating_component(d, comps, usable, start_a, goal_a, tol=1e3 * tol)
     if wall is not None:  # one of start, goal is enclosed: no search needed

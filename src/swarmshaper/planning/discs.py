@@ -340,6 +340,90 @@ def uncovered_arcs(discs: np.ndarray, i: int, others: np.ndarray) -> np.ndarray:
     return _complement(_merge(iv))
 
 
+def uncovered_arcs_all(discs: np.ndarray, nbrs: list[np.ndarray]) -> list[np.ndarray]:
+    """:func:`uncovered_arcs` ``(discs, i, nbrs[i])`` for every disc ``i``, all at once.
+
+    The same arithmetic as :func:`covered_intervals`, :func:`_split`,
+    :func:`_merge` and :func:`_complement`, pair by pair and row by row (the
+    running maximum of :func:`_merge` is taken along the rows of a padded
+    matrix, so no value is shifted or rounded differently): the results are
+    identical, without a Python loop over the discs.
+
+    Parameters
+    ----------
+    discs
+        ``(n, 3)`` discs.
+    nbrs
+        ``n`` index arrays, none containing its own disc (as :func:`neighbour_lists`).
+    """
+    n = len(discs)
+    if n == 0:
+        return []
+    cnt = np.array([len(b) for b in nbrs], dtype=int)
+    row = np.repeat(np.arange(n), cnt)
+    oth = np.concatenate(nbrs).astype(int) if cnt.sum() else np.zeros(0, dtype=int)
+    ci, ri = discs[row, :2], discs[row, 2]
+    v = discs[oth, :2] - ci
+    d = np.hypot(v[:, 0], v[:, 1])
+    rj = discs[oth, 2]
+    scale = np.maximum(ri, 1e-300)
+    contains_i = d + ri <= rj + 1e-12 * scale
+    misses = (d >= ri + rj) | (d + rj <= ri - 1e-12 * scale)
+    cross = ~contains_i & ~misses
+    empty = np.zeros(n, dtype=bool)  # rows with no uncovered arc
+    empty[row[contains_i]] = True
+    crow, dc, rc, ric = row[cross], d[cross], rj[cross], ri[cross]
+    cosa = (ric * ric + dc * dc - rc * rc) / (2.0 * ric * dc)
+    alpha = np.arccos(np.clip(cosa, -1.0, 1.0))
+    phi = np.arctan2(v[cross, 1], v[cross, 0])
+    empty[crow[alpha >= np.pi - _ANG_TOL]] = True  # _split gives the whole circle
+    lo = _norm(phi - alpha)
+    hi = lo + 2.0 * alpha
+    wrap = hi > TWO_PI
+    prow = np.concatenate([crow[~wrap], crow[wrap], crow[wrap]])
+    plo = np.concatenate([lo[~wrap], lo[wrap], np.zeros(int(wrap.sum()))])
+    phi_ = np.concatenate([hi[~wrap], np.full(int(wrap.sum()), TWO_PI), hi[wrap] - TWO_PI])
+    keep = ~empty[prow]
+    prow, plo, phi_ = prow[keep], plo[keep], phi_[keep]
+    order = np.lexsort((plo, prow))
+    prow, plo, phi_ = prow[order], plo[order], phi_[order]
+    out = [np.zeros((0, 2)) if empty[i] else np.array([[0.0, TWO_PI]]) for i in range(n)]
+    if len(prow) == 0:
+        return out
+    # _merge per row: a new block where the start passes the running maximum of ends
+    rcount = np.bincount(prow, minlength=n)
+    rstart = np.cumsum(rcount) - rcount
+    pos = np.arange(len(prow)) - rstart[prow]
+    rows_u, rid = np.unique(prow, return_inverse=True)
+    mat = np.full((len(rows_u), int(rcount.max())), -np.inf)
+    mat[rid, pos] = phi_
+    run = np.maximum.accumulate(mat, axis=1)
+    prev = np.where(pos > 0, run[rid, np.maximum(pos - 1, 0)], -np.inf)
+    new = (pos == 0) | (plo > prev + _ANG_TOL)
+    first = np.flatnonzero(new)
+    b_row, b_lo = prow[first], plo[first]
+    b_hi = np.maximum.reduceat(phi_, first)
+    # _complement per row: [0 or previous end, start] before each block, [last end, 2 pi]
+    head = np.r_[True, b_row[1:] != b_row[:-1]]
+    a = np.where(head, 0.0, np.r_[0.0, b_hi[:-1]])
+    last = np.r_[b_row[1:] != b_row[:-1], True]
+    g_row = np.concatenate([b_row, b_row[last]])
+    g_a = np.concatenate([a, b_hi[last]])
+    g_b = np.concatenate([b_lo, np.full(int(last.sum()), TWO_PI)])
+    g_k = np.concatenate([np.arange(len(b_row)), np.flatnonzero(last) + 0.5])  # order in row
+    ok = g_b - g_a > _ANG_TOL
+    g_row, g_a, g_b, g_k = g_row[ok], g_a[ok], g_b[ok], g_k[ok]
+    o = np.lexsort((g_k, g_row))
+    g_row, g_a, g_b = g_row[o], g_a[o], g_b[o]
+    for r in rows_u.tolist():
+        out[r] = np.zeros((0, 2))
+    starts = np.searchsorted(g_row, rows_u)
+    ends = np.searchsorted(g_row, rows_u, side="right")
+    for r, s0, s1 in zip(rows_u.tolist(), starts.tolist(), ends.tolist(), strict=True):
+        out[r] = np.column_stack([g_a[s0:s1], g_b[s0:s1]])
+    return out
+
+
 def _arc_green(disc: np.ndarray, iv: np.ndarray) -> float:
     """Sum over arcs of ``1/2 (x dy - y dx)`` along circle ``disc`` (counter-clockwise).
 
@@ -640,8 +724,13 @@ def filter_discs(discs: np.ndarray) -> FilterResult:
     alive[keep_u] = True
     if n:
         nbrs = neighbour_lists(discs)
+        # a disc whose circle is partly exposed by all its neighbours is exposed by any
+        # subset of them, so is_covered would stop at its test (a): skip the call
+        exposed = [len(u) > 0 for u in uncovered_arcs_all(discs, nbrs)]
         order = keep_u[np.lexsort((keep_u, discs[keep_u, 2]))]
         for i in order:
+            if exposed[i]:
+                continue
             cand = nbrs[i][alive[nbrs[i]]]
             if len(cand) and is_covered(discs, int(i), cand):
                 alive[i] = False

@@ -46,7 +46,7 @@ from swarmshaper.planning.discs import (
     filter_discs,
     neighbour_lists,
     touching_pairs,
-    uncovered_arcs,
+    uncovered_arcs_all,
 )
 from swarmshaper.planning.path import Arc, Path, Segment
 from swarmshaper.planning.tangent_graph import SearchStats, _CircleEdges, point_tangents
@@ -185,7 +185,7 @@ class Roadmap:
         d = d_all[self.kept]
         comps = connected_components(d, tol=tol)
         nbrs = neighbour_lists(d)
-        usable = [uncovered_arcs(d, i, nbrs[i]) for i in range(len(d))]
+        usable = uncovered_arcs_all(d, nbrs)
         self.clusters = tuple(tuple(int(self.kept[v]) for v in comp) for comp in comps)
         self._label = np.empty(len(d), dtype=int)
         for c, comp in enumerate(comps):

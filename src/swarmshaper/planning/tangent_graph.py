@@ -564,31 +564,50 @@ class _CircleEdges:
             As :meth:`segments`, with ``k1`` the circle of the first end.
         """
         m = len(self.nd)
+        done = np.zeros(m, dtype=bool)
         parts: list[tuple[np.ndarray, ...]] = []
         for lo in range(0, m, chunk):
             rows = np.arange(lo, min(lo + chunk, m))
-            parts.extend(self._chunk_segments(rows))
+            parts.append(self.batch_segments(rows, done))
+            done[rows] = True
             if progress is not None:
                 progress(int(rows[-1]) + 1, m)
-        if not parts:
-            ei, ef = np.zeros(0, dtype=int), np.zeros(0)
-            return ei, ei, ef, ei, ef, ei, np.zeros((0, 2)), np.zeros((0, 2))
-        return tuple(np.concatenate(c) for c in zip(*parts, strict=True))
+        return _concat_segments(parts)
 
-    def _chunk_segments(self, ks: np.ndarray) -> list[tuple[np.ndarray, ...]]:
-        """:meth:`all_segments` for the circles ``ks`` (positions in ``node_discs``)."""
+    def batch_segments(self, ks: np.ndarray, done: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Free segments between the circles ``ks`` and every circle not ``done``.
+
+        As :meth:`segments` called for each circle of ``ks`` in increasing order,
+        marking it done after: a pair inside ``ks`` appears once, first end on the
+        smaller index.
+
+        Returns
+        -------
+        k1, k2, t1, a1, t2, a2, p, q
+            As :meth:`segments`, with ``k1`` the circle of the first end.
+        """
+        return _concat_segments(self._chunk_segments(np.sort(np.asarray(ks, dtype=int)), done))
+
+    def _chunk_segments(self, ks: np.ndarray, done: np.ndarray) -> list[tuple[np.ndarray, ...]]:
+        """:meth:`batch_segments` as a list of parts."""
         nd, hz, shrink = self.nd, self.horizon, self.shrink
         out: list[tuple[np.ndarray, ...]] = []
+        in_batch = np.zeros(len(nd), dtype=bool)
+        in_batch[ks] = True
+
+        def valid(k1: np.ndarray, k2: np.ndarray) -> np.ndarray:
+            # partner not done, and a pair inside the batch once (smaller index first)
+            return ~done[k2] & (k2 != k1) & (~in_batch[k2] | (k2 > k1))
+
         ks = ks[[len(self.usable[k]) > 0 for k in ks]]  # no usable arc: no segment
         if len(ks) == 0:
             return out
-        done = np.zeros(len(nd), dtype=bool)
 
         def fallback(k: int) -> None:
-            done[: k + 1] = True
-            done[k + 1 :] = False
-            k2, t1, a1, t2, a2, p, q = self.segments(int(k), done)
+            k2, t1, a1, t2, a2, p, q = self.segments(int(k), done | (in_batch & (idx_all <= k)))
             out.append((np.full(len(k2), k), k2, t1, a1, t2, a2, p, q))
+
+        idx_all = np.arange(len(nd))
 
         if hz.tree is None:
             for k in ks:
@@ -650,7 +669,7 @@ class _CircleEdges:
             if cnt.sum():
                 prow = np.repeat(rows, cnt)
                 k2 = np.concatenate([np.asarray(b, dtype=int) for b in ball if len(b)])
-                keep = k2 > ks[prow]
+                keep = valid(ks[prow], k2)
                 cand.append((prow[keep], k2[keep]))
         rows = np.flatnonzero(~complete)
         if len(rows):
@@ -659,13 +678,13 @@ class _CircleEdges:
             _, p_lo, p_hi, m_lo, m_hi = proofs[-1]
             g_plus = _keyed_gaps(t_lo, t_hi, p_lo, p_hi, row_key[rows])
             g_minus = _keyed_gaps(t_lo, t_hi, m_lo, m_hi, row_key[rows])
-            n = len(nd)
+            others = np.flatnonzero(~done)
             for s0 in range(0, len(rows), 64):
                 rs = rows[s0 : s0 + 64]
-                cnt = n - 1 - ks[rs]
-                prow = np.repeat(rs, cnt)
-                k2 = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-                k2 += np.repeat(ks[rs] + 1, cnt)
+                prow = np.repeat(rs, len(others))
+                k2 = np.tile(others, len(rs))
+                keep = valid(ks[prow], k2)
+                prow, k2 = prow[keep], k2[keep]
                 v = nd[k2, :2] - c[prow]
                 dist_c = np.hypot(v[:, 0], v[:, 1])
                 rsum = r[prow] + nd[k2, 2]
@@ -737,6 +756,14 @@ class _CircleEdges:
             )
         f = np.flatnonzero(free)
         return k1[f], k2[f], t1[f], a1[f], t2[f], a2[f], p[f], q[f]
+
+
+def _concat_segments(parts: list[tuple[np.ndarray, ...]]) -> tuple[np.ndarray, ...]:
+    """Concatenate segment parts ``(k1, k2, t1, a1, t2, a2, p, q)``."""
+    if not parts:
+        ei, ef = np.zeros(0, dtype=int), np.zeros(0)
+        return ei, ei, ef, ei, ef, ei, np.zeros((0, 2)), np.zeros((0, 2))
+    return tuple(np.concatenate(c) for c in zip(*parts, strict=True))
 
 
 def _merge_keyed(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -853,6 +880,29 @@ def _pair_bitangents(d1: np.ndarray, d2: np.ndarray) -> tuple[np.ndarray, np.nda
     return th1, th2
 
 
+AUTO_TILE = 24
+"""Circles per tile of :func:`shortest_path` on large scenes (measured, docs/PERFORMANCE.md)."""
+TILE_FROM = 500
+"""Below this many circles :func:`shortest_path` generates one circle at a time."""
+
+
+def _tiles(centres: np.ndarray, per_tile: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Square cells of the centres' bounding box holding about ``per_tile`` centres each.
+
+    Returns the circles sorted by cell, each cell's start in that order, and each
+    circle's cell.
+    """
+    lo = centres.min(0)
+    ext = np.maximum(centres.max(0) - lo, 1e-12)
+    h = max(float(np.sqrt(ext[0] * ext[1] * per_tile / len(centres))), 1e-12)
+    shape = np.floor(ext / h).astype(int) + 1
+    ij = np.minimum(np.floor((centres - lo) / h).astype(int), shape - 1)
+    cell = ij[:, 0] * shape[1] + ij[:, 1]
+    members = np.argsort(cell, kind="stable")
+    ptr = np.searchsorted(cell[members], np.arange(shape[0] * shape[1] + 1))
+    return members, ptr, cell
+
+
 def shortest_path(
     start: np.ndarray,
     goal: np.ndarray,
@@ -862,6 +912,7 @@ def shortest_path(
     *,
     spacing: float = 0.05,
     progress: Callable[[int, int], None] | None = None,
+    tile: int | None = None,
 ) -> tuple[Path | None, SearchStats]:
     """A* on the lazily generated tangent graph.
 
@@ -879,8 +930,17 @@ def shortest_path(
     spacing
         Sample spacing of the returned path's polyline.
     progress
-        Called as ``progress(circles_done, circles_total)`` each time a circle's
+        Called as ``progress(circles_done, circles_total)`` each time circles'
         segments are generated (an upper bound: the search usually stops first).
+    tile
+        Circles whose segments are generated together: when A* first reaches a
+        circle, the circles of its tile (a square cell of the centres' bounding
+        box holding about ``tile`` circles) not yet generated are generated with
+        it in one batch (:meth:`_CircleEdges.batch_segments`).  Generating a
+        circle early keeps the search exact (its arcs are complete either way);
+        it only trades extra circles for fewer, vectorised batches.  ``1``: one
+        circle at a time; None: :data:`AUTO_TILE` circles when there are more
+        than :data:`TILE_FROM` circles, else 1.
 
     Returns
     -------
@@ -895,6 +955,11 @@ def shortest_path(
     scale = float(np.max(np.abs(np.concatenate([discs.ravel(), start, goal])))) + 1.0
     edges = _CircleEdges(discs, node_discs, usable, scale)
     checker, nd, look = edges.checker, edges.nd, edges.look
+    if tile is None:
+        tile = AUTO_TILE if len(nd) > TILE_FROM else 1
+    members, tile_ptr, tile_of = (
+        _tiles(nd[:, :2], tile) if tile > 1 and len(nd) else (None, None, None)
+    )
 
     # node storage (0 = start, 1 = goal)
     xs: list[float] = [start[0], goal[0]]
@@ -928,18 +993,20 @@ def shortest_path(
             on_circle[int(k1[e])].append(u)
             on_circle[int(k2[e])].append(w)
 
-    def add_goal_edges(k: int) -> None:
-        t = point_tangents(goal, nd[k : k + 1])[0]
-        a = look.lookup(np.array([k, k]), t)
+    def add_goal_edges(ks: np.ndarray) -> None:
+        t = point_tangents(goal, nd[ks]).ravel()
+        kc = np.repeat(ks, 2)
+        a = look.lookup(kc, t)
         ok = a >= 0
         if not np.any(ok):
             return
-        t, a = t[ok], a[ok]
-        p = nd[k, :2] + nd[k, 2] * np.column_stack([np.cos(t), np.sin(t)])
-        kk = np.full(len(t), node_discs[k])
+        t, a, kc = t[ok], a[ok], kc[ok]
+        p = nd[kc, :2] + nd[kc, 2:3] * np.column_stack([np.cos(t), np.sin(t)])
+        kk = node_discs[kc]
         free = checker.free(p, np.tile(goal, (len(t), 1)), kk, np.full(len(t), -1))
         for e in np.flatnonzero(free):
             u = len(xs)
+            k = int(kc[e])
             xs.append(p[e, 0])
             ys.append(p[e, 1])
             circ.append(k)
@@ -949,14 +1016,26 @@ def shortest_path(
             seglen.append(float(np.hypot(*(goal - p[e]))))
             on_circle[k].append(u)
 
-    def materialize(k: int) -> None:
-        k2, t1, a1, t2, a2, p, q = edges.segments(k, done)
-        add_pairs(np.full(len(k2), k), t1, a1, k2, t2, a2, p, q)
-        add_goal_edges(k)
-        done[k] = True
-        n_done[0] += 1
+    def materialize(k0: int) -> None:
+        if members is None:
+            ks = np.array([k0])
+            k2, t1, a1, t2, a2, p, q = edges.segments(k0, done)
+            k1 = np.full(len(k2), k0)
+        else:
+            t = tile_of[k0]
+            ks = members[tile_ptr[t] : tile_ptr[t + 1]]
+            ks = ks[~done[ks]]
+            k1, k2, t1, a1, t2, a2, p, q = edges.batch_segments(ks, done)
+        add_pairs(k1, t1, a1, k2, t2, a2, p, q)
+        add_goal_edges(ks)
+        done[ks] = True
+        n_done[0] += len(ks)
         if progress is not None:
             progress(n_done[0], len(nd))
+        for k in ks.tolist():
+            arc_edges(k)
+
+    def arc_edges(k: int) -> None:
         # arc edges between consecutive nodes on the same usable arc
         nodes = on_circle[k]
         arcs = look.arcs[k]
