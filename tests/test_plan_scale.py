@@ -144,3 +144,101 @@ def test_no_discs_and_straight_line() -> None:
     assert b.reachable and b.length == pytest.approx(5.0)
     rm = Roadmap([[10.0, 10.0, 1.0]])
     _same(plan([0.0, 0.0], [3.0, 4.0], [[10.0, 10.0, 1.0]]), rm.plan([0.0, 0.0], [3.0, 4.0]))
+
+
+# --- the batched pieces behind plan() at scale -------------------------------------
+
+
+def _odd_scenes(seed: int, count: int) -> list[np.ndarray]:
+    """Small scenes with duplicates, nested discs and exactly touching pairs."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for trial in range(count):
+        n = int(rng.integers(2, 50))
+        d = np.column_stack([rng.uniform(0.0, 20.0, (n, 2)), rng.uniform(0.4, 3.0, n)])
+        if trial % 3 == 0:
+            d = np.concatenate([d, d[: n // 3]])
+        elif trial % 3 == 1:
+            d = np.concatenate([d, np.column_stack([d[:, :2], 0.5 * d[:, 2]])])
+        else:
+            a, r2 = rng.uniform(0.0, 2 * np.pi, n), rng.uniform(0.4, 2.0, n)
+            u = np.column_stack([np.cos(a), np.sin(a)])
+            d = np.concatenate([d, np.column_stack([d[:, :2] + (d[:, 2] + r2)[:, None] * u, r2])])
+        out.append(d)
+    return out
+
+
+def test_uncovered_arcs_all_is_uncovered_arcs() -> None:
+    from swarmshaper.planning.discs import neighbour_lists, uncovered_arcs, uncovered_arcs_all
+
+    for d in _odd_scenes(21, 12) + [_scene(200, 4)[0]]:
+        nb = neighbour_lists(d)
+        got = uncovered_arcs_all(d, nb)
+        for i in range(len(d)):
+            want = uncovered_arcs(d, i, nb[i])
+            assert got[i].shape == want.shape and np.array_equal(got[i], want)
+
+
+def test_filter_prefilter_keeps_the_same_discs() -> None:
+    from swarmshaper.planning.discs import filter_discs, is_covered, neighbour_lists, unique_discs
+
+    for d in _odd_scenes(22, 12):
+        # filter_discs without its pre-filter: is_covered for every disc
+        keep_u, _ = unique_discs(d)
+        alive = np.zeros(len(d), dtype=bool)
+        alive[keep_u] = True
+        nb = neighbour_lists(d)
+        for i in keep_u[np.lexsort((keep_u, d[keep_u, 2]))]:
+            cand = nb[i][alive[nb[i]]]
+            if len(cand) and is_covered(d, int(i), cand):
+                alive[i] = False
+        assert np.array_equal(filter_discs(d).kept, np.flatnonzero(alive))
+
+
+def _segment_set(parts) -> set[tuple[int, int, float, float]]:
+    k1, k2, t1, _, t2 = parts[:5]
+    return {(int(a), int(b), float(x), float(y)) for a, b, x, y in zip(k1, k2, t1, t2, strict=True)}
+
+
+def test_batch_segments_are_the_per_circle_segments() -> None:
+    """The batched generator finds exactly the segments of segments(), circle by circle."""
+    scenes = _odd_scenes(23, 9) + [_scene(150, 6)[0]]
+    for d in scenes:
+        edges = Roadmap(d)._edges
+        m = len(edges.nd)
+        done = np.zeros(m, dtype=bool)
+        want: set[tuple[int, int, float, float]] = set()
+        for k in range(m):
+            k2, t1, _, t2, *_ = edges.segments(k, done)
+            done[k] = True
+            want |= {(k, int(b), float(x), float(y)) for b, x, y in zip(k2, t1, t2, strict=True)}
+        assert _segment_set(edges.all_segments(chunk=5)) == want
+        # an arbitrary batch against an arbitrary done set
+        rng = np.random.default_rng(m)
+        done = rng.random(m) < 0.3
+        ks = np.flatnonzero(~done & (rng.random(m) < 0.5))
+        want = set()
+        d2 = done.copy()
+        for k in ks:
+            k2, t1, _, t2, *_ = edges.segments(int(k), d2)
+            d2[k] = True
+            want |= {
+                (int(k), int(b), float(x), float(y)) for b, x, y in zip(k2, t1, t2, strict=True)
+            }
+        assert _segment_set(edges.batch_segments(ks, done)) == want
+
+
+def test_tiled_search_is_the_per_circle_search(monkeypatch) -> None:
+    """plan() with tiles of circles (large scenes) gives the paths of one circle at a time."""
+    import swarmshaper.planning.tangent_graph as tg
+
+    for n, seed in ((250, 8), (200, 9)):
+        d, start, goal = _scene(n, seed)
+        one = plan(start, goal, d)
+        assert one.stats.n_circles < len(one.kept)  # the search stopped early
+        for tile in (4, 24):
+            monkeypatch.setattr(tg, "TILE_FROM", 0)
+            monkeypatch.setattr(tg, "AUTO_TILE", tile)
+            tiled = plan(start, goal, d)
+            monkeypatch.undo()
+            _same(one, tiled)
