@@ -25,22 +25,26 @@ The minimum is found exactly by branch and bound in two stages.
    dimension an optimal matching preserves order: with ``|D_{d'}| = k`` it
    pairs the sorted values (a dot product with the map's sorted
    projections, stored in the index, so all m candidates cost one batched
-   matrix-vector product per direction), and with more points the j-th
-   sorted displacement meets one of the points ``j .. j + |D_{d'}| - k``.
-   Three frames (0, 30 and 60 degrees) are tried and the largest taken.
-2. *Exact bounds and LSAs for the survivors.*  In the order of the sliced
-   bound, blocks of candidates get their cost matrices and the bounds of
-   the reference algorithm (each neighbour's cheapest point; the k smallest
-   column minima) and the row-reduced one (row minima plus the k smallest
-   reduced column minima); an LSA is solved while a bound can still beat
-   the best.
+   matrix-vector product per frame), and with more points the j-th sorted
+   displacement meets one of the points ``j .. j + |D_{d'}| - k``.  Two
+   frames (at 0 and 45 degrees) are tried and the larger taken.
+2. *Exact bounds and LSAs for the survivors.*  The 8 candidates with the
+   best sliced bounds are solved for an incumbent; the others that it
+   cannot rule out follow in the order of their sliced bounds, in blocks
+   growing threefold (each block is cut by the best so far), each block
+   getting its cost matrices and the larger of two bounds (the k smallest
+   column minima; row minima plus the k smallest row-reduced column
+   minima), with an LSA solved while its bound can still beat the best.
 
-Ties are broken as the reference algorithm (every candidate by its
-row/column bound, then index, keeping the first within 1e-12 or the lower
-index) breaks them: the candidates whose cost is within a gap of more than
-1e-12 of the minimum all have their LSA solved on the same cost matrices,
-and that rule is replayed on them in its order, so the chosen own point, the
-neighbours' points and the cost are those of the full search.
+The result is that of the full search this replaced (every candidate in the
+order of its row/column bound, then index, an LSA each until the bound
+exceeds the best; a cost within 1e-12 of the best replaces it only from a
+lower index), to the last bit: the candidates whose costs lie below the
+first gap wider than that tolerance above the minimum are replayed through
+that rule on that search's own cost matrices (every other candidate costs
+more than all of them by over the tolerance, so it could neither take nor
+keep the choice), so the own point, the neighbours' points and the cost
+are the same (tests/test_init_fast.py checks 200 cases).
 """
 
 from __future__ import annotations
@@ -65,8 +69,9 @@ _GAP = 4 * _TIE
 _FIRST, _GROWTH = 8, 3
 #: elements of the largest matrix-vector product BLAS runs on one thread (OpenBLAS)
 _GEMV_SIZE = 8192
-#: three orthonormal frames (0, 30, 60 degrees): directions (u, v) in pairs
-_ANGLES = np.deg2rad([0.0, 90.0, 30.0, 120.0, 60.0, 150.0])
+#: orthonormal frames at 0 and 45 degrees: directions (u, v) in pairs (three frames
+#: or four prune a little more but cost as much time and more memory)
+_ANGLES = np.deg2rad([0.0, 90.0, 45.0, 135.0])
 _DIRS = np.stack([np.cos(_ANGLES), np.sin(_ANGLES)], axis=1)
 
 
@@ -194,7 +199,7 @@ class MapIndex:
 def _sliced_bounds(disp: np.ndarray, sl: _Sliced, m: int) -> tuple[np.ndarray, np.ndarray]:
     """Lower bounds on every candidate's LSA from one-dimensional matchings.
 
-    Square candidates get the best of the three frames; the others only the
+    Square candidates get the best of the frames; the others only the
     first frame's (refine them with :func:`_rect_bounds`).  Returned lowered
     by more than their rounding, so that they stay below the exact costs.
 
@@ -247,8 +252,7 @@ def _reference_costs(
 
     Returns ``(costs, lb)``: ``(s, k, P)`` mismatches with +inf at the padding,
     and ``max(sum of row minima, sum of the k smallest column minima)``, with
-    the same operations on the same shapes as the reference, so the values are
-    bit for bit its own.
+    the reference's operations, so the values are bit for bit its own.
     """
     costs = _mismatch(disp, rel[cand])
     costs[np.broadcast_to((nbr[cand] < 0)[:, None, :], costs.shape)] = np.inf
@@ -268,13 +272,19 @@ def _pruning_costs(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Cost matrices of ``cand`` (as wide as their largest set) and a lower bound.
 
-    The entries are the reference's (the same elementwise operations), so an
-    LSA on ``costs[i, :, :count]`` is too.  The bound is the larger of the sum
-    of the k smallest column minima and the row-reduced bound (row minima,
-    then the k smallest reduced column minima: k distinct columns are used).
+    The entries are the reference's up to the last bit (the reference's einsum may
+    fuse a multiply-add where this does not; on x86_64 with numpy 2.4 they are
+    equal), at a quarter of the cost.  The bound is the larger of the sum of
+    the k smallest column minima and the row-reduced bound (row minima, then
+    the k smallest reduced column minima: k distinct columns are used).
     """
     width = int(count[cand].max())
-    costs = _mismatch(disp, rel[cand, :width])
+    r = rel[cand, :width]
+    costs = disp[None, :, 0, None] - r[:, None, :, 0]
+    dy = disp[None, :, 1, None] - r[:, None, :, 1]
+    costs *= costs
+    dy *= dy
+    costs += dy
     short = count[cand] < width
     if short.any():
         pad = np.where(np.arange(width) < count[cand, None], 0.0, np.inf)
@@ -331,8 +341,8 @@ def initial_mapping(
     sl = index.sliced(k)
     bound, a = _sliced_bounds(disp, sl, m)
 
-    # every candidate whose LSA was solved: (candidate, cost, its neighbours' points)
-    solved: list[tuple[int, float, np.ndarray]] = []
+    # every candidate whose LSA was solved: (candidate, cost)
+    solved: list[tuple[int, float]] = []
     best = np.inf
 
     def beats(lb: np.ndarray | float) -> np.ndarray | bool:
@@ -352,9 +362,7 @@ def initial_mapping(
             cost = costs[i, :, : count[c]]
             rows, cols = linear_sum_assignment(cost)
             total = float(cost[rows, cols].sum())
-            neigh = np.empty(k, dtype=np.intp)
-            neigh[rows] = nbr[c, cols]
-            solved.append((c, total, neigh))
+            solved.append((c, total))
             best = min(best, total)
 
     # an incumbent from the best sliced bounds ...
@@ -368,24 +376,24 @@ def initial_mapping(
         rect_live = live[is_rect]
         if rect_live.size:
             proj = sl.rect_proj[:, np.searchsorted(sl.rect, rect_live)]
-            for frame in (1, 2):
+            for frame in range(1, _DIRS.shape[0] // 2):
                 bound[rect_live] = np.maximum(bound[rect_live], _rect_bounds(a, proj, k, frame))
             live = live[beats(bound[live])]
     live = live[np.argsort(bound[live], kind="stable")]
-    a, size = 0, _FIRST * _GROWTH
-    while a < live.size:
+    pos, size = 0, _FIRST * _GROWTH
+    while pos < live.size:
         # the best so far rules out more of the rest after every block
-        block = live[a : a + size]
+        block = live[pos : pos + size]
         block = block[beats(bound[block])]
         if block.size == 0:
             break
         solve(block, by_bound=True)
-        a, size = a + size, size * _GROWTH
+        pos, size = pos + size, size * _GROWTH
     return _replay_ties(solved, best, disp, rel, nbr, count, k)
 
 
 def _replay_ties(
-    solved: list[tuple[int, float, np.ndarray]],
+    solved: list[tuple[int, float]],
     best: float,
     disp: np.ndarray,
     rel: np.ndarray,
@@ -396,38 +404,37 @@ def _replay_ties(
     """The reference algorithm's choice, from the candidates near the minimum.
 
     Every candidate not solved costs more than ``best`` by the pruning slack.
-    The near ones are those below the first gap wider than ``_GAP`` in the
-    solved costs; all others cost more than any of them by over the tie
-    tolerance, so they can neither take nor keep the reference's choice, and
-    the reference's rule (visit by its bound then index, stop once that bound
-    exceeds the best, keep the first within the tolerance or the lower index)
-    replayed on the near ones gives its result.  If the solved costs leave no
-    such gap below the slack (never seen), every candidate is solved.
+    The near ones are those below the first gap wider than ``_GAP`` (plus the
+    last-bit differences of the pruning costs) in the solved costs; all others
+    cost more than any of them by over the tie tolerance, so they can neither
+    take nor keep the reference's choice, and the reference's rule (visit by
+    its bound then index, stop once that bound exceeds the best, keep the
+    first within the tolerance or the lower index) replayed on the near ones,
+    with the reference's own cost matrices, gives its result.  If the solved
+    costs leave no such gap below the slack (never seen), every candidate is
+    replayed.
     """
     totals = np.array([s[1] for s in solved])
     order = np.argsort(totals, kind="stable")
     t = totals[order]
-    wide = np.flatnonzero(np.diff(t) > _GAP)
+    gap = _GAP + 2e-15 * (1.0 + abs(best))
+    wide = np.flatnonzero(np.diff(t) > gap)
     last = int(wide[0]) if wide.size else t.size - 1
-    if t[last] + _GAP < best + 0.5 * _SLACK * (1.0 + best):
-        near = [solved[i] for i in order[: last + 1]]
+    if t[last] + gap < best + 0.5 * _SLACK * (1.0 + best):
+        cand = np.array([solved[i][0] for i in order[: last + 1]], dtype=np.intp)
     else:
-        have = {s[0] for s in solved}
-        near = list(solved)
-        for c in range(count.shape[0]):
-            if c not in have:
-                cost = _mismatch(disp, rel[c : c + 1, : count[c]])[0]
-                rows, cols = linear_sum_assignment(cost)
-                neigh = np.empty(k, dtype=np.intp)
-                neigh[rows] = nbr[c, cols]
-                near.append((c, float(cost[rows, cols].sum()), neigh))
-    cand = np.array([s[0] for s in near], dtype=np.intp)
-    _, lb = _reference_costs(disp, rel, nbr, cand, k)
+        cand = np.arange(count.shape[0])
+    costs, lb = _reference_costs(disp, rel, nbr, cand, k)
     pick = (np.inf, -1, np.empty(0, dtype=np.intp))
     for i in np.lexsort((cand, lb)).tolist():
-        c, total, neigh = near[i]
         if lb[i] > pick[0] + _TIE:
             break
+        c = int(cand[i])
+        cost = costs[i, :, : count[c]]
+        rows, cols = linear_sum_assignment(cost)
+        total = float(cost[rows, cols].sum())
         if total < pick[0] - _TIE or (abs(total - pick[0]) <= _TIE and c < pick[1]):
+            neigh = np.empty(k, dtype=np.intp)
+            neigh[rows] = nbr[c, cols]
             pick = (total, c, neigh)
     return pick[1], pick[2], pick[0]
