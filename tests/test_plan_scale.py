@@ -242,3 +242,14 @@ def test_tiled_search_is_the_per_circle_search(monkeypatch) -> None:
             tiled = plan(start, goal, d)
             monkeypatch.undo()
             _same(one, tiled)
+
+
+def test_disc_hulls_are_disc_hull() -> None:
+    from swarmshaper.planning.clusters import connected_components, disc_hull, disc_hulls
+
+    for d in _odd_scenes(24, 12) + [_scene(200, 5)[0]]:
+        comps = connected_components(d) + [np.arange(len(d))]
+        for got, comp in zip(disc_hulls(d, comps), comps, strict=True):
+            want = disc_hull(d, comp)
+            assert got.arcs.shape == want.arcs.shape and np.array_equal(got.arcs, want.arcs)
+            assert np.array_equal(got.members, want.members)

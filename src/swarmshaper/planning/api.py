@@ -48,7 +48,7 @@ from swarmshaper.limits import (
     MAX_PATH_SAMPLES,
     check_finite_coordinates,
 )
-from swarmshaper.planning.clusters import connected_components, disc_hull, separating_component
+from swarmshaper.planning.clusters import connected_components, disc_hulls, separating_component
 from swarmshaper.planning.discs import (
     TWO_PI,
     _complement,
@@ -280,10 +280,13 @@ def plan(
         label = np.empty(len(d), dtype=int)
         for c, comp in enumerate(comps):
             label[comp] = c
+        # hull of one or two discs is their union's boundary anyway
+        big = [c for c, comp in enumerate(comps) if len(comp) >= 3]
+        hulls = dict(zip(big, disc_hulls(d, [comps[c] for c in big]), strict=True))
         for c, comp in enumerate(comps):
-            if len(comp) < 3:
-                continue  # hull of one or two discs is their union's boundary anyway
-            hull = disc_hull(d, comp)
+            if c not in hulls:
+                continue
+            hull = hulls[c]
             if np.any(hull.signed_distance(np.array([start_a, goal_a])) <= tol):
                 continue
             lo = d[comp, :2] - d[comp, 2:3]

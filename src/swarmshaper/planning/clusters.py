@@ -29,9 +29,11 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components as _cc
 
 from swarmshaper.planning.discs import (
+    _ANG_TOL,
     TWO_PI,
     _complement,
     _merge,
+    _row_complements,
     _split,
     as_discs,
     intersecting_pairs,
@@ -278,6 +280,76 @@ def disc_hull(discs: np.ndarray, members: np.ndarray | None = None) -> DiscHull:
             arcs = arcs[1:].copy()
             arcs[-1, 2] = first[2] + TWO_PI
     return DiscHull(discs=discs, members=members, arcs=arcs)
+
+
+def disc_hulls(discs: np.ndarray, comps: list[np.ndarray]) -> list[DiscHull]:
+    """:func:`disc_hull` ``(discs, comp)`` for each of ``comps``, at once (identical arcs).
+
+    :func:`hull_arc_intervals` of every member against the other members of its
+    conglomerate, pair by pair with the same arithmetic, and the unions and
+    complements row by row (:func:`~swarmshaper.planning.discs._row_complements`).
+    """
+    discs = as_discs(discs)
+    comps = [np.asarray(c, dtype=int) for c in comps]
+    if not comps:
+        return []
+    sizes = np.array([len(c) for c in comps], dtype=int)
+    mem = np.concatenate(comps)
+    n_rows = len(mem)
+    rstart = np.cumsum(sizes) - sizes
+    ccomp = np.repeat(np.arange(len(comps)), sizes)
+    # each member against every other member of its conglomerate, in member order
+    per = sizes[ccomp]
+    row = np.repeat(np.arange(n_rows), per)
+    off = np.arange(per.sum()) - np.repeat(np.cumsum(per) - per, per)
+    oth_pos = rstart[ccomp[row]] + off
+    keep = oth_pos != row
+    row, oth = row[keep], mem[oth_pos[keep]]
+    me = mem[row]
+    tol_c = np.array([1e-12 * (np.max(np.abs(discs[c])) + 1.0) for c in comps])
+    tol = tol_c[ccomp[row]]
+    v = discs[oth, :2] - discs[me, :2]
+    d = np.hypot(v[:, 0], v[:, 1])
+    dr = discs[me, 2] - discs[oth, 2]
+    same = (d <= tol) & (np.abs(dr) <= tol)
+    empty = np.zeros(n_rows, dtype=bool)  # no hull arc (the early returns)
+    empty[row[same & (oth < me)]] = True
+    empty[row[-dr > d + tol]] = True
+    beats = (dr < d - tol) & ~same
+    beaten = np.zeros(n_rows, dtype=bool)
+    beaten[row[beats]] = True
+    brow = row[beats]
+    with np.errstate(divide="ignore", invalid="ignore"):  # concentric: such rows are empty
+        half = np.arccos(np.clip(dr[beats] / d[beats], -1.0, 1.0))
+    phi = np.arctan2(v[beats, 1], v[beats, 0])
+    empty[brow[half >= np.pi - _ANG_TOL]] = True  # _split gives the whole circle
+    lo = np.mod(phi - half, TWO_PI)
+    hi = lo + 2.0 * half
+    wrap = hi > TWO_PI
+    prow = np.concatenate([brow[~wrap], brow[wrap], brow[wrap]])
+    plo = np.concatenate([lo[~wrap], lo[wrap], np.zeros(int(wrap.sum()))])
+    phh = np.concatenate([hi[~wrap], np.full(int(wrap.sum()), TWO_PI), hi[wrap] - TWO_PI])
+    k = ~empty[prow]
+    sets = _row_complements(prow[k], plo[k], phh[k], 0.0, 1e-12) if k.any() else {}
+    whole = np.array([[0.0, TWO_PI]])
+    out = []
+    for c, comp in enumerate(comps):
+        rows = []
+        for j in range(int(rstart[c]), int(rstart[c] + sizes[c])):
+            if empty[j]:
+                continue
+            for a, b in sets[j] if beaten[j] else whole:
+                rows.append((int(mem[j]), a, b))
+        arcs = np.array(rows, dtype=float).reshape(-1, 3)
+        arcs = arcs[np.argsort(arcs[:, 1], kind="stable")]
+        # as disc_hull: join an arc ending at 2 pi with the same disc's arc from 0
+        if len(arcs) > 1 and arcs[0, 1] <= 1e-12 and arcs[-1, 2] >= TWO_PI - 1e-12:
+            if int(arcs[0, 0]) == int(arcs[-1, 0]):
+                first = arcs[0].copy()
+                arcs = arcs[1:].copy()
+                arcs[-1, 2] = first[2] + TWO_PI
+        out.append(DiscHull(discs=discs, members=comp, arcs=arcs))
+    return out
 
 
 def segment_test(c1: DiscHull, c2: DiscHull, *, tol: float | None = None) -> bool:

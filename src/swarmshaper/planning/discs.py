@@ -384,26 +384,47 @@ def uncovered_arcs_all(discs: np.ndarray, nbrs: list[np.ndarray]) -> list[np.nda
     plo = np.concatenate([lo[~wrap], lo[wrap], np.zeros(int(wrap.sum()))])
     phi_ = np.concatenate([hi[~wrap], np.full(int(wrap.sum()), TWO_PI), hi[wrap] - TWO_PI])
     keep = ~empty[prow]
-    prow, plo, phi_ = prow[keep], plo[keep], phi_[keep]
-    order = np.lexsort((plo, prow))
-    prow, plo, phi_ = prow[order], plo[order], phi_[order]
     out = [np.zeros((0, 2)) if empty[i] else np.array([[0.0, TWO_PI]]) for i in range(n)]
-    if len(prow) == 0:
-        return out
-    # _merge per row: a new block where the start passes the running maximum of ends
-    rcount = np.bincount(prow, minlength=n)
+    if keep.any():
+        sets = _row_complements(prow[keep], plo[keep], phi_[keep], _ANG_TOL, _ANG_TOL)
+        for r, iv in sets.items():
+            out[r] = iv
+    return out
+
+
+def _row_complements(
+    row: np.ndarray, lo: np.ndarray, hi: np.ndarray, merge_tol: float, comp_tol: float
+) -> dict[int, np.ndarray]:
+    """``_complement(_merge(arcs, merge_tol), comp_tol)`` of the arcs of each row, at once.
+
+    Parameters
+    ----------
+    row, lo, hi
+        Arcs ``[lo, hi]`` (within ``[0, 2 pi]``) and the row each belongs to.
+    merge_tol, comp_tol
+        The tolerances of :func:`_merge` and :func:`_complement`.
+
+    Returns
+    -------
+    dict
+        Row -> interval set, for every row with an arc; the same values as the
+        per-row calls (the running maximum of :func:`_merge` is taken along the
+        rows of a padded matrix, so nothing is shifted or rounded differently).
+    """
+    order = np.lexsort((lo, row))
+    row, lo, hi = row[order], lo[order], hi[order]
+    rows_u, rid, rcount = np.unique(row, return_inverse=True, return_counts=True)
     rstart = np.cumsum(rcount) - rcount
-    pos = np.arange(len(prow)) - rstart[prow]
-    rows_u, rid = np.unique(prow, return_inverse=True)
+    pos = np.arange(len(row)) - rstart[rid]
     mat = np.full((len(rows_u), int(rcount.max())), -np.inf)
-    mat[rid, pos] = phi_
+    mat[rid, pos] = hi
     run = np.maximum.accumulate(mat, axis=1)
     prev = np.where(pos > 0, run[rid, np.maximum(pos - 1, 0)], -np.inf)
-    new = (pos == 0) | (plo > prev + _ANG_TOL)
+    new = (pos == 0) | (lo > prev + merge_tol)
     first = np.flatnonzero(new)
-    b_row, b_lo = prow[first], plo[first]
-    b_hi = np.maximum.reduceat(phi_, first)
-    # _complement per row: [0 or previous end, start] before each block, [last end, 2 pi]
+    b_row, b_lo = row[first], lo[first]
+    b_hi = np.maximum.reduceat(hi, first)
+    # the complement: [0 or the previous end, start] before each block, [last end, 2 pi]
     head = np.r_[True, b_row[1:] != b_row[:-1]]
     a = np.where(head, 0.0, np.r_[0.0, b_hi[:-1]])
     last = np.r_[b_row[1:] != b_row[:-1], True]
@@ -411,17 +432,16 @@ def uncovered_arcs_all(discs: np.ndarray, nbrs: list[np.ndarray]) -> list[np.nda
     g_a = np.concatenate([a, b_hi[last]])
     g_b = np.concatenate([b_lo, np.full(int(last.sum()), TWO_PI)])
     g_k = np.concatenate([np.arange(len(b_row)), np.flatnonzero(last) + 0.5])  # order in row
-    ok = g_b - g_a > _ANG_TOL
+    ok = g_b - g_a > comp_tol
     g_row, g_a, g_b, g_k = g_row[ok], g_a[ok], g_b[ok], g_k[ok]
     o = np.lexsort((g_k, g_row))
     g_row, g_a, g_b = g_row[o], g_a[o], g_b[o]
-    for r in rows_u.tolist():
-        out[r] = np.zeros((0, 2))
     starts = np.searchsorted(g_row, rows_u)
     ends = np.searchsorted(g_row, rows_u, side="right")
-    for r, s0, s1 in zip(rows_u.tolist(), starts.tolist(), ends.tolist(), strict=True):
-        out[r] = np.column_stack([g_a[s0:s1], g_b[s0:s1]])
-    return out
+    return {
+        r: np.column_stack([g_a[s0:s1], g_b[s0:s1]])
+        for r, s0, s1 in zip(rows_u.tolist(), starts.tolist(), ends.tolist(), strict=True)
+    }
 
 
 def _arc_green(disc: np.ndarray, iv: np.ndarray) -> float:
