@@ -4,8 +4,13 @@ Scenes are ``bench_ch6.make_scene``'s (n discs, radius uniform in [1, 3] m,
 centres uniform in a square of side 4 sqrt(n) m, start and goal 1 m outside
 opposite corners; scene k of size n has seed ``1000 n + k``).  Per scene:
 
-* ``plan()``, the landed lazy A* (``--landed all``; ``first`` runs it on the
-  first scene of each size only, ``none`` skips it);
+* the landed ``plan()`` (``--landed all``; ``first`` runs it on the first
+  scene of each size only, ``none`` skips it): with ``--landed-src DIR`` the
+  source tree of the landed commit (``git archive <commit> src | tar -x -C
+  DIR``) runs in a child process with ``PYTHONPATH=DIR/src``; without it, this
+  tree's ``plan()`` searching one circle at a time (the landed search, on
+  preprocessing tested to give identical values);
+* ``plan()`` as it is now (tiles of circles, batched preprocessing);
 * :class:`~swarmshaper.planning.roadmap.Roadmap`: the build, then the corner
   query and ``--queries`` more between random free points of the square
   (seeded), each timed; the corner query's length is compared with ``plan()``'s
@@ -30,9 +35,12 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import os
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 
@@ -55,6 +63,45 @@ from swarmshaper.planning.api import PlanResult  # noqa: E402
 from swarmshaper.planning.roadmap import Roadmap  # noqa: E402
 
 REL_TOL = 1e-9
+
+_CHILD = """
+import json, sys, numpy as np
+from swarmshaper.planning import Arc, plan
+z = np.load(sys.argv[1])
+r = plan(z["start"], z["goal"], z["discs"])
+circ = []
+for piece in (r.path.pieces if r.path is not None else ()):
+    if isinstance(piece, Arc) and abs(piece.sweep) > 1e-9:
+        key = [round(piece.center[0], 9), round(piece.center[1], 9), round(piece.radius, 9)]
+        if not circ or circ[-1] != key:
+            circ.append(key)
+print(json.dumps({"t": r.plan_time_s, "length": r.length, "circles": circ}))
+"""
+
+
+def landed_plan(
+    sc: object, src: str | None
+) -> tuple[float, float, list[tuple[float, float, float]]]:
+    """Time, length and circles of the landed ``plan()`` on a scene (see the module doc)."""
+    if src is None:
+        import swarmshaper.planning.tangent_graph as tg
+
+        saved = tg.TILE_FROM
+        tg.TILE_FROM = 1 << 62  # one circle at a time, as landed
+        try:
+            r = plan(sc.start, sc.goal, sc.discs)
+        finally:
+            tg.TILE_FROM = saved
+        return r.plan_time_s, r.length, circles(r)
+    with tempfile.TemporaryDirectory() as tmp:
+        f = os.path.join(tmp, "scene.npz")
+        np.savez(f, start=sc.start, goal=sc.goal, discs=sc.discs)
+        env = dict(os.environ, PYTHONPATH=os.path.join(os.path.abspath(src), "src"))
+        out = subprocess.run(
+            [sys.executable, "-c", _CHILD, f], env=env, capture_output=True, text=True, check=True
+        )
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    return res["t"], res["length"], [tuple(c) for c in res["circles"]]
 
 
 def circles(res: PlanResult) -> list[tuple[float, float, float]]:
@@ -94,6 +141,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--scenes", type=int, default=2, help="scenes per size")
     ap.add_argument("--queries", type=int, default=5, help="extra roadmap queries per scene")
     ap.add_argument("--landed", choices=("all", "first", "none"), default="all")
+    ap.add_argument("--landed-src", default=None, help="source tree of the landed commit")
     ap.add_argument("--check-queries", action="store_true", help="plan() on the extra queries too")
     ap.add_argument("--no-ompl", action="store_true")
     ap.add_argument("--budget", type=float, default=1.0, help="OMPL solve budget (s)")
@@ -117,11 +165,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"- load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"- OMPL: {ompl_version() if use_ompl else 'not used'}")
     print()
+    print(f"- landed plan(): {args.landed_src or 'this tree, one circle at a time'}")
+    print()
     head = (
-        "| n | scene | plan() s | build s | query s (corner) | query s (median, max of extra) "
-        "| length m | rel. diff | same circles | extra checked | "
-        + " | ".join(f"{p} OMPL/ours" for p in PLANNERS)
-        + " |"
+        "| n | scene | landed plan() s | plan() s | roadmap build s | query s (corner) "
+        "| query s (median, max of extra) | length m | rel. diff plan(), roadmap "
+        "| same circles | extra checked | " + " | ".join(f"{p} OMPL/ours" for p in PLANNERS) + " |"
     )
     print(head)
     print("|" + "---|" * (head.count("|") - 1))
@@ -134,9 +183,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             row: dict[str, object] = {"n": n, "scene": s_i, "seed": sc.seed}
             landed = None
             if args.landed == "all" or (args.landed == "first" and s_i == 0):
-                print(f"n={n} scene={s_i}: plan() ...", file=sys.stderr, flush=True)
-                landed = plan(sc.start, sc.goal, sc.discs)
-                row["plan_s"] = landed.plan_time_s
+                print(f"n={n} scene={s_i}: landed plan() ...", file=sys.stderr, flush=True)
+                landed = landed_plan(sc, args.landed_src)
+                row["landed_s"] = landed[0]
+            print(f"n={n} scene={s_i}: plan() ...", file=sys.stderr, flush=True)
+            now = plan(sc.start, sc.goal, sc.discs)
+            row["plan_s"] = now.plan_time_s
             print(f"n={n} scene={s_i}: roadmap ...", file=sys.stderr, flush=True)
             rm = Roadmap(sc.discs)
             row["build_s"] = rm.build_time_s
@@ -145,8 +197,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             row["query_s"] = ours.plan_time_s
             row["length"] = ours.length
             if landed is not None:
-                row["rel_diff"] = rel(landed.length, ours.length)
-                row["same_circles"] = circles(landed) == circles(ours)
+                row["rel_diff_plan"] = rel(landed[1], now.length)
+                row["rel_diff"] = rel(landed[1], ours.length)
+                row["same_circles"] = landed[2] == circles(now) == circles(ours)
             pts = free_points(sc.discs, side, 2 * args.queries, seed=sc.seed + 7)
             qt, checked, worst = [], 0, 0.0
             for a, b in zip(pts[0::2], pts[1::2], strict=True):
@@ -184,9 +237,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
             extra = f"{checked}, worst {worst:.1e}" if checked else "-"
             print(
-                f"| {n} | {s_i} | {f('plan_s')} | {f('build_s')} | {f('query_s')} | "
-                f"{f('extra_median_s')}, {f('extra_max_s')} | {f('length', '.3f')} | "
-                f"{f('rel_diff', '.1e')} | {row.get('same_circles', '-')} | {extra} | "
+                f"| {n} | {s_i} | {f('landed_s')} | {f('plan_s')} | {f('build_s')} | "
+                f"{f('query_s')} | {f('extra_median_s')}, {f('extra_max_s')} | "
+                f"{f('length', '.3f')} | {f('rel_diff_plan', '.1e')}, {f('rel_diff', '.1e')} | "
+                f"{row.get('same_circles', '-')} | {extra} | "
                 f"{ompl_cells} |",
                 flush=True,
             )
@@ -195,12 +249,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         rs = [r for r in rows if r["n"] == n]
         q = [r["query_s"] for r in rs] + [r["extra_median_s"] for r in rs]
         qmax = max([r["query_s"] for r in rs] + [r["extra_max_s"] for r in rs])
-        pl = [r["plan_s"] for r in rs if "plan_s" in r]
-        diffs = [r["rel_diff"] for r in rs if "rel_diff" in r]
+        ld = [r["landed_s"] for r in rs if "landed_s" in r]
+        diffs = [r[k] for r in rs for k in ("rel_diff", "rel_diff_plan") if k in r]
         print(
             f"n={n}: roadmap query median {np.median(q):.3f} s, max {qmax:.3f} s; build median "
             f"{np.median([r['build_s'] for r in rs]):.2f} s; plan() median "
-            f"{(np.median(pl) if pl else math.nan):.2f} s over {len(pl)} scene(s); "
+            f"{np.median([r['plan_s'] for r in rs]):.2f} s; landed plan() median "
+            f"{(np.median(ld) if ld else math.nan):.2f} s over {len(ld)} scene(s); "
             f"max rel. length diff {max(diffs) if diffs else math.nan:.1e}"
         )
     print(f"\ntotal {time.perf_counter() - t_all:.0f} s")
