@@ -12,12 +12,15 @@ recorded as the simulation is built (each robot's sensed displacements, as
   ``_initial_mapping_reference``) on the same views, over every robot up to
   ``--sample`` of them and a seeded random sample beyond (it takes about
   0.1 s a robot at n = 10,000), with ``new`` timed again on that sample, the
-  two alternating in blocks so that a drift in load hits both;
+  two alternating in blocks so that a drift in load hits both (the
+  reference reads its D_{d'} from the current ``MapIndex.sets``, which
+  tests/test_init_fast.py checks against the old one);
 * ``agree``: own point, neighbours' points and cost identical on the sample.
 
-Usage::
+Usage (docs/PERFORMANCE.md, "Initialisation (2.9)"; about 15 s and 90 s)::
 
-    python benchmarks/bench_init.py --sizes 1000 10000 --sample 1000
+    python benchmarks/bench_init.py --sizes 1000 --sample 1000
+    python benchmarks/bench_init.py --sizes 10000 --sample 500
 """
 
 from __future__ import annotations
