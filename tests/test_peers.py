@@ -98,3 +98,21 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, monkeypatc
     r = cli_in_process("reproduce", "peers", "--out", str(out), "--seeds", "1", *args)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and field in r.stderr, r.stderr
     assert not out.exists()
+
+
+def test_a_resumed_study_reads_its_runs_back_whatever_its_folder(tmp_path, monkeypatch):
+    kw = dict(sizes=(10,), seeds=2, shapes=("star",), methods=("centralised",), video=False)
+    db = tmp_path / "peers.sqlite"
+    peers.reproduce(tmp_path / "a", workers=1, db=db, **kw)
+
+    def boom(shapes_dir, job):
+        raise AssertionError(f"{job} ran again")
+
+    monkeypatch.setattr(peers, "_trial", boom)  # only the recorded run may run again
+    peers.reproduce(tmp_path / "b", workers=1, db=db, **kw)
+    a = json.loads((tmp_path / "a" / "peers.json").read_text())["runs"]
+    b = json.loads((tmp_path / "b" / "peers.json").read_text())["runs"]
+    drop = ("wall_per_sim_s",)
+    assert [{k: v for k, v in r.items() if k not in drop} for r in a] == [
+        {k: v for k, v in r.items() if k not in drop} for r in b
+    ]

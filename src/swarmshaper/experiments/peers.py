@@ -41,6 +41,8 @@ smallest n, seed 0, as Figure 4 of the paper) and, unless ``video`` is off,
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import io
 import json
 import math
@@ -200,13 +202,13 @@ def run_scenario(method: str, shape_csv: str, n: int, seed: int, t_max: float) -
     return raw
 
 
-def _run(job: list[Any], recording: bool = False) -> Any:
+def _run(shapes_dir: str, job: list[Any], recording: bool = False) -> Any:
     from swarmshaper.runner import run
     from swarmshaper.scenario import scenario_from_dict
 
-    method, shape, n, seed, t_max, csv = job
-    raw = run_scenario(method, Path(csv).name, n, seed, t_max)
-    sc = scenario_from_dict(raw, base_dir=Path(csv).parent)
+    method, shape, n, seed, t_max, _ = job  # the last: the shape's digest (keys only)
+    raw = run_scenario(method, f"{shape}.csv", n, seed, t_max)
+    sc = scenario_from_dict(raw, base_dir=Path(shapes_dir))
     wall = time.perf_counter()
     res = run(sc)
     m = res.metrics
@@ -216,9 +218,10 @@ def _run(job: list[Any], recording: bool = False) -> Any:
     return (row, res, sc) if recording else row
 
 
-def _trial(job: list[Any]) -> dict[str, Any]:
-    """One run's row (a module function: the worker pool pickles it)."""
-    return _run(job)
+def _trial(shapes_dir: str, job: list[Any]) -> dict[str, Any]:
+    """One run's row (a module function: the worker pool pickles it, bound to
+    the folder of the shapes' CSVs, which stays out of the job and its key)."""
+    return _run(shapes_dir, job)
 
 
 def _describe(job: list[Any]) -> tuple[int, dict[str, Any]]:
@@ -493,8 +496,13 @@ def reproduce(
     (out / "shapes").mkdir(parents=True, exist_ok=True)
     for s, g in greys.items():
         _write_grey_csv(g, out / "shapes" / f"{s}.csv")
+    # a run is keyed by what it runs, the shape by its grey field: not by the folder
+    digest = {
+        s: hashlib.sha256(np.ascontiguousarray(g).tobytes()).hexdigest() for s, g in greys.items()
+    }
+    shapes_dir = str((out / "shapes").resolve())
     jobs = [
-        [m, s, n, k, t_max_of(n), str((out / "shapes" / f"{s}.csv").resolve())]
+        [m, s, n, k, t_max_of(n), digest[s]]
         for n in sizes
         for s in shapes
         for m in methods
@@ -511,13 +519,13 @@ def reproduce(
     snap: dict[str, tuple[dict[str, Any], Any, Any]] = {}
     for i, job in enumerate(j for j in jobs if recorded(j)):
         report(progress, "recorded runs", i, len(methods))
-        row, res, sc = _run(job, True)
+        row, res, sc = _run(shapes_dir, job, True)
         snap[job[0]] = (json_roundtrip(row), res, sc)
     report(progress, "recorded runs", len(methods), len(methods))
     with results_db(db) as store:
         pooled = iter(
             run_parallel(
-                _trial,
+                functools.partial(_trial, shapes_dir),
                 [j for j in jobs if not recorded(j)],
                 workers=workers,
                 progress=progress,
