@@ -169,6 +169,27 @@ def _interval_set(a: float, b: float) -> np.ndarray:
     return np.array([[0.0, b0 - TWO_PI], [a0, TWO_PI]])
 
 
+def validate_scene(discs: object, robot_radius: object, spacing: float) -> tuple[np.ndarray, float]:
+    """The checked discs ``(n, 3)`` and robot radius of a planning call (``plan``,
+    ``Roadmap``); an :class:`InputError` naming the argument otherwise."""
+    d_in = validate_discs(discs)
+    try:
+        rr = float(robot_radius)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError("robot_radius", "must be a finite number >= 0") from None
+    if not np.isfinite(rr) or rr < 0:
+        raise InputError("robot_radius", "must be a finite number >= 0")
+    check_finite_coordinates(rr, "robot_radius")
+    if not (np.isfinite(spacing) and spacing > 0):
+        raise InputError("spacing", "must be positive")
+    if len(d_in) and float(np.max(d_in[:, 2])) + rr > COORD_LIMIT:
+        k = int(np.argmax(d_in[:, 2]))
+        raise InputError(
+            f"obstacles[{k}].r", "inflated by the robot radius, exceeds the coordinate limit"
+        )
+    return d_in, rr
+
+
 def plan(
     start: object,
     goal: object,
@@ -211,21 +232,7 @@ def plan(
     t0 = time.perf_counter()
     start_a = validate_point(start, "start")
     goal_a = validate_point(goal, "goal")
-    d_in = validate_discs(discs)
-    try:
-        rr = float(robot_radius)
-    except (TypeError, ValueError, OverflowError):
-        raise InputError("robot_radius", "must be a finite number >= 0") from None
-    if not np.isfinite(rr) or rr < 0:
-        raise InputError("robot_radius", "must be a finite number >= 0")
-    check_finite_coordinates(rr, "robot_radius")
-    if not (np.isfinite(spacing) and spacing > 0):
-        raise InputError("spacing", "must be positive")
-    if len(d_in) and float(np.max(d_in[:, 2])) + rr > COORD_LIMIT:
-        k = int(np.argmax(d_in[:, 2]))
-        raise InputError(
-            f"obstacles[{k}].r", "inflated by the robot radius, exceeds the coordinate limit"
-        )
+    d_in, rr = validate_scene(discs, robot_radius, spacing)
     d_all = d_in.copy()
     d_all[:, 2] += rr
     scale = float(np.max(np.abs(np.concatenate([d_all.ravel(), start_a, goal_a])))) + 1.0

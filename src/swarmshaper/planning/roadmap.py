@@ -34,8 +34,8 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from swarmshaper.errors import InputError
-from swarmshaper.limits import COORD_LIMIT, MAX_PATH_SAMPLES, check_finite_coordinates
-from swarmshaper.planning.api import PlanResult, validate_discs, validate_point
+from swarmshaper.limits import MAX_PATH_SAMPLES
+from swarmshaper.planning.api import PlanResult, validate_point, validate_scene
 from swarmshaper.planning.clusters import _winding, boundary_loops, connected_components
 from swarmshaper.planning.discs import (
     TWO_PI,
@@ -155,21 +155,7 @@ class Roadmap:
         progress: Callable[[int, int], None] | None = None,
     ) -> None:
         t0 = time.perf_counter()
-        d_in = validate_discs(discs)
-        try:
-            rr = float(robot_radius)
-        except (TypeError, ValueError, OverflowError):
-            raise InputError("robot_radius", "must be a finite number >= 0") from None
-        if not np.isfinite(rr) or rr < 0:
-            raise InputError("robot_radius", "must be a finite number >= 0")
-        check_finite_coordinates(rr, "robot_radius")
-        if not (np.isfinite(spacing) and spacing > 0):
-            raise InputError("spacing", "must be positive")
-        if len(d_in) and float(np.max(d_in[:, 2])) + rr > COORD_LIMIT:
-            k = int(np.argmax(d_in[:, 2]))
-            raise InputError(
-                f"obstacles[{k}].r", "inflated by the robot radius, exceeds the coordinate limit"
-            )
+        d_in, rr = validate_scene(discs, robot_radius, spacing)
         self.robot_radius = rr
         self.spacing = float(spacing)
         d_all = d_in.copy()
