@@ -1,6 +1,7 @@
 """Chapter 6: globally shortest paths among disc obstacles and path following.
 
-Public entry points are :func:`plan` and :func:`follow`; the building blocks live
+Public entry points are :func:`plan`, :class:`Roadmap` (one scene's tangent
+graph built once, for many queries) and :func:`follow`; the building blocks live
 in :mod:`.discs` (areas, filtering), :mod:`.clusters` (conglomerates, hulls,
 convex clusters), :mod:`.tangent_graph` (the search), :mod:`.path`,
 :mod:`.follow`, :mod:`.follower` (the robot's brain), :mod:`.wheel_law` (the law
@@ -18,6 +19,7 @@ from swarmshaper.planning.discs import (
 from swarmshaper.planning.follow import FollowResult, follow_path
 from swarmshaper.planning.obstacles import discs_from_points, points_from_occupancy_image
 from swarmshaper.planning.path import Arc, Path, Segment
+from swarmshaper.planning.roadmap import Roadmap
 from swarmshaper.planning.wheel_law import FollowParams
 
 __all__ = [
@@ -27,6 +29,7 @@ __all__ = [
     "FollowResult",
     "Path",
     "PlanResult",
+    "Roadmap",
     "Segment",
     "common_area",
     "disc_hull",
