@@ -373,6 +373,11 @@ class ProbabilisticProtocol(ArbitraryProtocol):
         return rng.random(batch.n) < self.p
 
 
+def _centred_residual(r: np.ndarray) -> float:
+    """``sum_j |r_j - mean r|^2``: the residual ``(g, 2)`` left after the best translation."""
+    return float(((r - r.mean(axis=0)) ** 2).sum())
+
+
 def centred_fit(
     x: np.ndarray,
     D: np.ndarray,
@@ -397,13 +402,12 @@ def centred_fit(
     """
     own, neigh, _ = initial_mapping(x[1:], D, R, tree, index)
     pi = np.concatenate([[own], neigh]).astype(np.intp)
-    best = float(((x - D[pi] - (x - D[pi]).mean(axis=0)) ** 2).sum())
+    best = _centred_residual(x - D[pi])
     for _ in range(iterations):
         t = (x - D[pi]).mean(axis=0)
         cost = ((x[:, None, :] - t - D[None, :, :]) ** 2).sum(-1)
         _, cols = linear_sum_assignment(cost)
-        res = x - D[cols]
-        val = float(((res - res.mean(axis=0)) ** 2).sum())
+        val = _centred_residual(x - D[cols])
         if val >= best - 1e-12:
             break
         pi, best = cols.astype(np.intp), val
@@ -498,8 +502,7 @@ class ArbitraryPlusProtocol(_Ch4Base):
         free = np.setdiff1d(np.arange(D.shape[0]), [own])
 
         def residual(p: np.ndarray) -> float:
-            r = x - D[np.concatenate([[own], p])]
-            return float(((r - r.mean(axis=0)) ** 2).sum())
+            return _centred_residual(x - D[np.concatenate([[own], p])])
 
         cur = residual(pts)
         best, val = pts, cur
@@ -546,9 +549,7 @@ class ArbitraryPlusProtocol(_Ch4Base):
             pts = self._complete(x, own, pts)
             if self.hysteresis < 1.0:
                 pi, res = centred_fit(x, self.D, self.R, self._tree, index=self._index)
-                cur_pi = np.concatenate([[own], pts])
-                r = x - self.D[cur_pi]
-                cur = float(((r - r.mean(axis=0)) ** 2).sum())
+                cur = _centred_residual(x - self.D[np.concatenate([[own], pts])])
                 if res < (1.0 - self.hysteresis) * cur:
                     own, pts = int(pi[0]), pi[1:].astype(np.int64)
             if self.gather and memory.lock_age < self.dwell:
