@@ -49,7 +49,12 @@ from swarmshaper.planning.discs import (
     uncovered_arcs_all,
 )
 from swarmshaper.planning.path import Arc, Path, Segment
-from swarmshaper.planning.tangent_graph import SearchStats, _CircleEdges, point_tangents
+from swarmshaper.planning.tangent_graph import (
+    SearchStats,
+    _CircleEdges,
+    append_step,
+    point_tangents,
+)
 
 __all__ = ["Roadmap"]
 
@@ -400,22 +405,8 @@ class Roadmap:
         pieces: list[Segment | Arc] = []
         for u, v, e in zip(cu.tolist(), cv.tolist(), pos.tolist(), strict=True):
             sweep, k = float(esw[e]), int(ec[e])
-            pu, pv = xy[u].copy(), xy[v].copy()
-            if k < 0:
-                if np.hypot(*(pv - pu)) > 0:
-                    pieces.append(Segment(pu, pv))
-                continue
-            c, r = nd[k, :2].copy(), float(nd[k, 2])
-            last = pieces[-1] if pieces else None
-            if (
-                isinstance(last, Arc)
-                and np.array_equal(last.center, c)
-                and last.radius == r
-                and np.sign(last.sweep) == np.sign(sweep)
-            ):
-                pieces[-1] = Arc(c, r, last.theta0, last.sweep + sweep)
-            elif sweep != 0:
-                pieces.append(Arc(c, r, float(theta[u]), sweep))
+            arc = None if k < 0 else (nd[k, :2].copy(), float(nd[k, 2]), float(theta[u]), sweep)
+            append_step(pieces, xy[u].copy(), xy[v].copy(), arc)
         path = Path(tuple(pieces), start_a, goal_a, spacing=self.spacing)
         if path.length > MAX_PATH_SAMPLES * self.spacing:
             path = Path(path.pieces, path.start, path.goal, spacing=path.length / MAX_PATH_SAMPLES)

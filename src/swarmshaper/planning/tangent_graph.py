@@ -1142,20 +1142,37 @@ def shortest_path(
         _, kind, sweep = parent[v]
         pu = np.array([xs[u], ys[u]])
         pv = np.array([xs[v], ys[v]])
-        if kind == 0:
-            if np.hypot(*(pv - pu)) > 0:
-                pieces.append(Segment(pu, pv))
-            continue
         k = circ[u]
-        c, r = nd[k, :2].copy(), float(nd[k, 2])
-        last = pieces[-1] if pieces else None
-        if (
-            isinstance(last, Arc)
-            and np.array_equal(last.center, c)
-            and last.radius == r
-            and np.sign(last.sweep) == np.sign(sweep)
-        ):
-            pieces[-1] = Arc(c, r, last.theta0, last.sweep + sweep)
-        elif sweep != 0:
-            pieces.append(Arc(c, r, theta[u], sweep))
+        arc = None if kind == 0 else (nd[k, :2].copy(), float(nd[k, 2]), theta[u], sweep)
+        append_step(pieces, pu, pv, arc)
     return Path(tuple(pieces), start, goal, spacing=spacing), stats
+
+
+def append_step(
+    pieces: list[Segment | Arc],
+    pu: np.ndarray,
+    pv: np.ndarray,
+    arc: tuple[np.ndarray, float, float, float] | None,
+) -> None:
+    """One step of a graph path onto ``pieces`` (the A* search and :class:`Roadmap`).
+
+    ``arc`` None: the segment ``pu -> pv`` (nothing when they coincide).
+    Otherwise ``(centre, radius, theta0, sweep)``: merged into the previous
+    piece when that is an arc of the same circle turning the same way, else
+    appended (nothing for a zero sweep).
+    """
+    if arc is None:
+        if np.hypot(*(pv - pu)) > 0:
+            pieces.append(Segment(pu, pv))
+        return
+    c, r, theta0, sweep = arc
+    last = pieces[-1] if pieces else None
+    if (
+        isinstance(last, Arc)
+        and np.array_equal(last.center, c)
+        and last.radius == r
+        and np.sign(last.sweep) == np.sign(sweep)
+    ):
+        pieces[-1] = Arc(c, r, last.theta0, last.sweep + sweep)
+    elif sweep != 0:
+        pieces.append(Arc(c, r, theta0, sweep))
